@@ -89,12 +89,22 @@ fn batch_solves_good_trials_reports_bad_ones_and_a_second_run_does_no_work() {
         &study.join("synthetic/walk_anatomical.trc"),
     );
     copy(Path::new(BUNDLED), &study.join("hinge/walk_anatomical.trc"));
-    std::fs::write(study.join("hinge/anatomik.toml"), "model = \"hinge\"\n").unwrap();
+    // The lower-body figures: these numbers were measured on them (issue 12 kept them).
+    std::fs::write(
+        study.join("synthetic/anatomik.toml"),
+        "model = \"anatomical-lower\"\n",
+    )
+    .unwrap();
+    std::fs::write(
+        study.join("hinge/anatomik.toml"),
+        "model = \"hinge-lower\"\n",
+    )
+    .unwrap();
     std::fs::create_dir_all(study.join("pig")).unwrap();
     std::os::unix::fs::symlink(&pig, study.join("pig/gait-pig.c3d")).unwrap();
     std::fs::write(
         study.join("pig/anatomik.toml"),
-        "markerset = \"plug-in-gait\"\n[weights]\nLTHI = 0.2\n",
+        "model = \"anatomical-lower\"\nmarkerset = \"plug-in-gait\"\n[weights]\nLTHI = 0.2\n",
     )
     .unwrap();
     add_bad_files(&study.join("bad"), &motion);
@@ -116,12 +126,12 @@ fn batch_solves_good_trials_reports_bad_ones_and_a_second_run_does_no_work() {
     assert_eq!(paths, sorted, "rows are ordered by path");
     assert_eq!(paths.len(), 6);
     // Measured mean RMS (mm) and solved share (%): the bundled anatomical walk with the
-    // anatomical and the hinge model, the gait-pig trial with its folder's marker weight (114 of
-    // 142 frames have enough markers). Each RMS within 2 %.
+    // anatomical and the hinge model, the gait-pig trial with its folder's marker weight (all 142
+    // frames have enough markers since issue 12 maps SACR; 114 before). Each RMS within 2 %.
     for (good, rms_mm, solved_pct) in [
         ("synthetic/walk_anatomical.trc", 1.538, 100.0),
         ("hinge/walk_anatomical.trc", 9.388, 100.0),
-        ("pig/gait-pig.c3d", 41.46, 80.28),
+        ("pig/gait-pig.c3d", 41.46, 100.0),
     ] {
         let row = by_path(good);
         assert_eq!(row["status"], "ok", "{row}");
@@ -133,11 +143,11 @@ fn batch_solves_good_trials_reports_bad_ones_and_a_second_run_does_no_work() {
     }
     assert_eq!(
         by_path("hinge/walk_anatomical.trc")["model"],
-        "builtin:hinge"
+        "builtin:hinge-lower"
     );
     assert_eq!(
         by_path("synthetic/walk_anatomical.trc")["model"],
-        "builtin:anatomical"
+        "builtin:anatomical-lower"
     );
     let reasons = [
         ("bad/truncated.c3d", "truncated"),

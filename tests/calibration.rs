@@ -78,7 +78,7 @@ fn static_trial(truth: &ModelFile, frames: usize) -> (MarkerTrajectories, Vec<Re
 
 #[test]
 fn calib_synthetic_recovers_scales_and_offsets() {
-    for name in ["anatomical", "hinge"] {
+    for name in ["anatomical-lower", "hinge-lower"] {
         let file = builtin(name);
         let scales = known_scales(&file);
         let truth = truth_model(&file, &scales);
@@ -141,7 +141,7 @@ fn calib_synthetic_recovers_scales_and_offsets() {
 
 #[test]
 fn calib_jacobian_matches_finite_differences() {
-    for name in ["anatomical", "hinge"] {
+    for name in ["anatomical-lower", "hinge-lower"] {
         let file = builtin(name);
         let scales = known_scales(&file);
         let truth = truth_model(&file, &scales);
@@ -289,7 +289,7 @@ fn calib_subject01_walk_within_2mm_of_opensims_scaled_model() {
     .unwrap();
 
     // Ours: the built-in anatomical model calibrated on the static trial.
-    let (cal, fig) = subject01_calibration(&dir, "anatomical");
+    let (cal, fig) = subject01_calibration(&dir, "anatomical-lower");
     let set = MarkerSet::gait2354();
     let map = set.resolve(&fig, &walk.labels, "gait2354").unwrap();
     assert_eq!(map.pairs.len(), 27);
@@ -304,7 +304,7 @@ fn calib_subject01_walk_within_2mm_of_opensims_scaled_model() {
     )
     .unwrap();
     // And uncalibrated, for the record.
-    let generic = anatomik::model::Figure::builtin("anatomical").unwrap();
+    let generic = anatomik::model::Figure::builtin("anatomical-lower").unwrap();
     let map0 = set.resolve(&generic, &walk.labels, "gait2354").unwrap();
     let uncal = solve_trial(
         &generic,
@@ -317,7 +317,7 @@ fn calib_subject01_walk_within_2mm_of_opensims_scaled_model() {
     )
     .unwrap();
     // The hinge model, calibrated the same way: the hinge-vs-anatomical comparison on real data.
-    let (_, hinge) = subject01_calibration(&dir, "hinge");
+    let (_, hinge) = subject01_calibration(&dir, "hinge-lower");
     let maph = set.resolve(&hinge, &walk.labels, "gait2354").unwrap();
     let lab_frames = frames_between(&walk.time, 0.4, 1.6);
     let hinge_sol = solve_trial(
@@ -359,8 +359,8 @@ fn calib_subject01_segment_lengths_match_opensims_scale_set() {
     let Some(dir) = crate::common::data("opensim_gait2354") else {
         return;
     };
-    let (cal, _) = subject01_calibration(&dir, "anatomical");
-    let generic = builtin("anatomical");
+    let (cal, _) = subject01_calibration(&dir, "anatomical-lower");
+    let generic = builtin("anatomical-lower");
     // Segment length along the long axis = the distance from a link's joint to its child joint
     // (femur: hip → knee; tibia: knee → ankle); the foot: heel → toe tip markers.
     let joint = joint_origin;
@@ -447,7 +447,7 @@ fn calib_plug_in_gait_static_and_motion_pair() {
     ) else {
         return;
     };
-    let file = builtin("anatomical");
+    let file = builtin("anatomical-lower");
     let cal = calibrate(
         &file,
         &st,
@@ -458,7 +458,7 @@ fn calib_plug_in_gait_static_and_motion_pair() {
     )
     .unwrap();
     let (fig, _) = cal.model.build("pig calibrated").unwrap();
-    let generic = anatomik::model::Figure::builtin("anatomical").unwrap();
+    let generic = anatomik::model::Figure::builtin("anatomical-lower").unwrap();
     // The first 150 of 293 frames keep the test short (the CLI solves all 293: 48.5 mm).
     let n = mo.num_samples().min(150);
     let (ours, solved) = pig_solve(&fig, &mo, 0..n);
@@ -483,8 +483,8 @@ fn calib_plug_in_gait_static_and_motion_pair() {
 
 #[test]
 fn calib_plug_in_gait_trials_from_their_own_static_frame() {
-    let generic = anatomik::model::Figure::builtin("anatomical").unwrap();
-    let file = builtin("anatomical");
+    let generic = anatomik::model::Figure::builtin("anatomical-lower").unwrap();
+    let file = builtin("anatomical-lower");
     let set = MarkerSet::plug_in_gait();
     // Measured mean RMS over frames 0..150 (mm), calibrated on the trial's own frame 0; each
     // must stay within 5 % of it (and below the uncalibrated fit).
@@ -493,7 +493,8 @@ fn calib_plug_in_gait_trials_from_their_own_static_frame() {
         ("c3dorg_s00_Vicon_pyCGM2_CGM24_Walking01.c3d", 9.87),
         ("c3dorg_s32_vicon_zerowire.c3d", 12.10),
         ("pycgm_Movement_trial.c3d", 20.52),
-        ("c3dorg_s03_gait-pig-nz.c3d", 41.59),
+        // 41.59 mm before issue 12 mapped SACR, this trial's third pelvis marker.
+        ("c3dorg_s03_gait-pig-nz.c3d", 21.19),
     ] {
         let Some(traj) = read_c3d_data(name) else {
             return;
@@ -539,7 +540,7 @@ fn calib_plug_in_gait_trials_from_their_own_static_frame() {
 fn calib_functional_hip_centres_recover_a_displaced_hip() {
     use anatomik::ik::synthetic::{SynthOptions, synthesize};
     use anatomik::ik::{FunctionalTrial, calibrate_functional};
-    let truth = builtin("anatomical");
+    let truth = builtin("anatomical-lower");
     // A noise-free synthetic walk of the built-in anatomical model (hips at ±0.0835 z).
     let walk = synthesize(
         &truth.build("truth").unwrap().0,
@@ -566,7 +567,7 @@ fn calib_functional_hip_centres_recover_a_displaced_hip() {
         t[1] -= 0.01;
         t[2] += 0.008;
     }
-    let (fig, _) = truth.build("anatomical").unwrap();
+    let (fig, _) = truth.build("anatomical-lower").unwrap();
     let set = MarkerSet::identity(&fig);
     let lab = walk.up_axis.world_from_lab();
     let cal = calibrate_functional(

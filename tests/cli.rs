@@ -254,7 +254,15 @@ const BUNDLED: &str = concat!(
 fn solve_writes_mot_curves_residuals_and_summary() {
     let out = tmp("solve");
     let o = anatomik()
-        .args(["solve", BUNDLED, "--out", out.to_str().unwrap()])
+        // The lower-body figure: a lower-body trial, 20 primary coordinates (issue 12).
+        .args([
+            "solve",
+            BUNDLED,
+            "--model",
+            "anatomical-lower",
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

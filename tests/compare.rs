@@ -59,7 +59,13 @@ fn regions_follow_links_with_knee_markers_by_label() {
     assert_eq!(Region::of("LHLX", "toes_l"), Region::Foot);
     assert_eq!(Region::of("r.knee.lat", "femur_r"), Region::Knee);
     assert_eq!(Region::of("RTHI", "femur_r"), Region::Thigh);
-    assert_eq!(Region::of("C7", "torso"), Region::Other);
+    // The whole-body regions (issue 12).
+    assert_eq!(Region::of("C7", "torso"), Region::Trunk);
+    assert_eq!(Region::of("LFHD", "head"), Region::Head);
+    assert_eq!(Region::of("LSHO", "scapula_l"), Region::Shoulder);
+    assert_eq!(Region::of("LELB", "humerus_l"), Region::Arm);
+    assert_eq!(Region::of("LFIN", "hand_l"), Region::Arm);
+    assert_eq!(Region::of("X", "prop"), Region::Other);
 }
 
 /// The issue's bar: on anatomical-model data the hinge model has the higher residual, and the
@@ -211,25 +217,28 @@ fn compare_runs_on_a_plug_in_gait_trial() {
     let o = anatomik()
         .arg("compare")
         .arg(&trial)
+        // The lower-body figures the numbers were measured on (issue 12 kept them).
+        .args(["--models", "hinge-lower,anatomical-lower"])
         .args(["--markerset", "plug-in-gait", "--quiet", "--out"])
         .arg(&out)
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let c = read_json(&out.join("compare.json"));
-    // Uncalibrated generic models: hinge 40.85 mm, anatomical 41.04 mm (measured), each within
-    // 2 %; 114 of 142 frames have enough markers.
+    // Uncalibrated generic models: hinge 40.63 mm, anatomical 41.02 mm (measured), each within
+    // 2 %; all 142 frames have enough markers since issue 12 maps SACR (the pelvis's third
+    // marker while RASI and LASI are missing; before: 114 frames, 40.85 and 41.04 mm).
     let models = c["models"].as_array().unwrap();
     assert_eq!(models.len(), 2);
-    for (m, measured) in models.iter().zip([40.85, 41.04]) {
+    for (m, measured) in models.iter().zip([40.63, 41.02]) {
         let rms = m["mean_rms_mm"].as_f64().unwrap();
         assert!((rms - measured).abs() <= 0.02 * measured, "{m}");
-        assert_eq!(m["solved"].as_u64().unwrap(), 114);
+        assert_eq!(m["solved"].as_u64().unwrap(), 142);
         // The marker set has 16 labels; this trial lacks some of them.
         assert!(m["markers"].as_object().unwrap().len() >= 10, "{m}");
     }
     let d = &c["comparisons"][0]["rms_difference"];
-    assert_eq!(d["n"].as_u64().unwrap(), 114);
+    assert_eq!(d["n"].as_u64().unwrap(), 142);
     // The difference is the paired mean of the per-frame differences, so it equals the
     // difference of the means over the same frames.
     let diff = d["mean"].as_f64().unwrap();

@@ -116,7 +116,8 @@ fn synthetic_round_trip_recovers_the_anatomical_truth() {
         seconds: 2.0,
         ..SynthOptions::default()
     };
-    let rt = round_trip("anatomical", "anatomical", &opts);
+    // The lower-body figure (issue 12 kept its numbers; tests/whole_body.rs has the whole body).
+    let rt = round_trip("anatomical-lower", "anatomical-lower", &opts);
     println!(
         "anatomical→anatomical: solved {}/{}; mean RMS {:.3} mm; {:.0} frames/s (debug build)",
         rt.solved, rt.frames, rt.mean_rms_mm, rt.fps
@@ -184,7 +185,8 @@ fn hinge_fit_of_anatomical_data_has_the_higher_residual() {
 #[test]
 fn real_plug_in_gait_trials_solve_with_the_builtin_model() {
     use anatomik::io::c3d::{C3dReadOptions, read_c3d};
-    let fig = Figure::builtin("anatomical").unwrap();
+    // The lower-body figure (issue 12 kept its numbers; tests/whole_body.rs has the whole body).
+    let fig = Figure::builtin("anatomical-lower").unwrap();
     // Measured mean RMS (mm) of the uncalibrated built-in model; each trial must stay within 3 %.
     for (name, measured_mm) in [
         ("btk_PiG_Motion3_FF.c3d", 56.7),

@@ -332,8 +332,9 @@ fn free_root_handles_large_rotations_without_gimbal_lock() {
 #[test]
 fn hinge_and_anatomical_agree_at_the_neutral_pose_except_through_axes() {
     // Same links, centres and markers: at q = default every marker coincides.
-    let a = Figure::builtin("anatomical").unwrap();
-    let h = Figure::builtin("hinge").unwrap();
+    // The lower-body pair; the whole body's girdle rests differently (tests/whole_body.rs).
+    let a = Figure::builtin("anatomical-lower").unwrap();
+    let h = Figure::builtin("hinge-lower").unwrap();
     let (mut da, mut dh) = (a.data(), h.data());
     forward_kinematics(&a, &mut da, a.default_q().as_slice());
     forward_kinematics(&h, &mut dh, h.default_q().as_slice());

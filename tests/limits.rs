@@ -752,7 +752,7 @@ fn issue_0010_solving_a_window_equals_solving_the_whole_trial() {
     let Some(path) = crate::require_data!("opensim_gait2354/subject01_walk1.trc") else {
         return;
     };
-    let fig = Figure::builtin("anatomical").unwrap();
+    let fig = Figure::builtin("anatomical-lower").unwrap(); // measured on the lower body
     let w = TimeWindow {
         from: Some(0.7),
         to: Some(0.8),

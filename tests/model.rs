@@ -162,7 +162,7 @@ fn helical_knee_equals_coupling_knee_at_every_knot() {
 /// docs/model.md: run with `cargo test --test integration knee_between_knots -- --nocapture`.
 #[test]
 fn knee_between_knots_difference_is_small() {
-    let a = model_file(Variant::Anatomical).build("a").unwrap().0;
+    let a = model_file(Variant::AnatomicalLower).build("a").unwrap().0;
     let c = model_file(Variant::AnatomicalCouplingKnee)
         .build("c")
         .unwrap()

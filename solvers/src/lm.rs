@@ -353,6 +353,9 @@ impl<P: Problem + ?Sized> Run<'_, P> {
             ws.col_norm[j] = norm(&col[lo..hi]);
         }
         // Active set: a parameter at a bound whose descent direction −g points outward is held.
+        // So is a parameter whose Jacobian column is exactly zero (a coordinate no present
+        // observation depends on): its step is zero for every λ > 0, and leaving it out keeps
+        // the free normal matrix non-singular (no QR fallback).
         let (mut nf, mut active, mut pg) = (0, 0, 0.0_f64);
         for j in 0..n {
             let g = ws.grad[j];
@@ -364,7 +367,9 @@ impl<P: Problem + ?Sized> Run<'_, P> {
                 }
                 None => false,
             };
-            if held {
+            if ws.row_lo[j] == m {
+                // No non-zero entry: held, but not a bound contact.
+            } else if held {
                 active += 1;
             } else {
                 ws.free[nf] = j;

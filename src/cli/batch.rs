@@ -35,7 +35,8 @@ pub struct BatchArgs {
     /// Model for trials whose anatomik.toml names none [default: anatomical].
     #[arg(long)]
     model: Option<String>,
-    /// Marker set for trials whose anatomik.toml names none [default: identity].
+    /// Marker set for trials whose anatomik.toml names none [default: auto, chosen from each
+    /// trial's labels].
     #[arg(long)]
     markerset: Option<String>,
     /// Files matching this glob (file name, or path relative to DIR) are static trials: not
@@ -309,7 +310,7 @@ fn plan_jobs(args: &BatchArgs) -> Result<Vec<Job>> {
             .markerset
             .clone()
             .or(s.markerset.clone())
-            .unwrap_or_else(|| "identity".into());
+            .unwrap_or_else(|| "auto".into());
         let static_trial = s.static_trial.clone().or_else(|| {
             let dir = trial.parent()?;
             let mut found: Vec<&PathBuf> = all
@@ -383,13 +384,13 @@ fn validate_models(jobs: &[Job], args: &BatchArgs) -> Result<()> {
             seen.push((m, j.plan.markerset.as_str()));
             let loaded = super::model_arg::load_model(m, model_flag)
                 .with_context(|| format!("model {m:?} (for {} and others)", j.relative))?;
-            super::solve::load_markerset(&j.plan.markerset, &loaded.figure, markerset_flag)
+            super::solve::load_markerset(&j.plan.markerset, &loaded.figure, None, markerset_flag)
                 .with_context(|| {
-                    format!(
-                        "marker set {:?} (for {} and others)",
-                        j.plan.markerset, j.relative
-                    )
-                })?;
+                format!(
+                    "marker set {:?} (for {} and others)",
+                    j.plan.markerset, j.relative
+                )
+            })?;
         }
     }
     Ok(())

@@ -22,8 +22,9 @@ pub struct CalibrateArgs {
     /// Built-in model name (anatomical, hinge) or a model file (.toml, .osim, .bioMod).
     #[arg(long, default_value = "anatomical")]
     model: String,
-    /// Marker set: a TOML file, `plug-in-gait`, `gait2354`, or `identity`.
-    #[arg(long, default_value = "identity")]
+    /// Marker set: a TOML file, `plug-in-gait`, `gait2354`, `joint-centres`, `identity`, or
+    /// `auto` (chosen from the static trial's labels).
+    #[arg(long, default_value = "auto")]
     markerset: String,
     /// Subject mass (kg), written to the model.
     #[arg(long, value_name = "KG")]
@@ -137,7 +138,10 @@ fn calibrate_plan(
     for w in &tw {
         errln!("warning: {name}: {w}");
     }
-    let set = load_markerset(plan.markerset, &fig, "--markerset")?;
+    let (set, note) = load_markerset(plan.markerset, &fig, Some(&traj), "--markerset")?;
+    if let Some(note) = note {
+        errln!("note: {name}: {note}");
+    }
     let frames = if plan.from.is_some() || plan.to.is_some() {
         let mut range_warnings = Vec::new();
         let frames = frame_range(

@@ -35,8 +35,9 @@ pub struct CompareArgs {
     /// the baseline the others are compared with.
     #[arg(long, value_delimiter = ',', default_value = "hinge,anatomical")]
     models: Vec<String>,
-    /// Marker set: a TOML file, `plug-in-gait`, or `identity` (trial labels = model marker names).
-    #[arg(long, default_value = "identity")]
+    /// Marker set: a TOML file, `plug-in-gait`, `gait2354`, `joint-centres`, `identity` (trial
+    /// labels = model marker names), or `auto` (chosen from the trial's labels).
+    #[arg(long, default_value = "auto")]
     markerset: String,
     /// Start time (s), inclusive.
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
@@ -167,14 +168,15 @@ pub fn solve_with(
         &plan.markerset,
         plan.deadline,
     )?;
-    let mut set = load_markerset(&plan.markerset, &figure, "--markerset")?;
+    let (mut set, set_note) =
+        load_markerset(&plan.markerset, &figure, Some(&read.traj), "--markerset")?;
     for (label, _, w) in set.entries.iter_mut() {
         if let Some(v) = plan.weights.get(label.as_str()) {
             *w = *v;
         }
     }
     let trial = plan.trial.display().to_string();
-    let map = set.resolve(&figure, &read.traj.labels, &plan.markerset)?;
+    let map = set.resolve_trial(&figure, &read.traj, &plan.markerset)?;
     let lab = lab_to_world(&figure, read.traj.up_axis, plan.up.map(Into::into));
     let solution = solve_trial(
         &figure,
@@ -196,6 +198,7 @@ pub fn solve_with(
         .collect();
     notes.extend(read.notes.iter().cloned());
     let mut summary = summarize(&m.source, &trial, &solution, &map, notes);
+    summary.markerset = Some(set_note.unwrap_or_else(|| plan.markerset.clone()));
     summary.lab_frame = Some(lab);
     Ok(Solved {
         name: model_name(model_arg),

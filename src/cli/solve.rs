@@ -24,8 +24,9 @@ pub struct SolveArgs {
     /// setup's model_file; else anatomical].
     #[arg(long)]
     model: Option<String>,
-    /// Marker set: a TOML file, `plug-in-gait`, `gait2354`, or `identity` (trial labels = model marker names).
-    #[arg(long, default_value = "identity")]
+    /// Marker set: a TOML file, `plug-in-gait`, `gait2354`, `joint-centres`, `identity` (trial
+    /// labels = model marker names), or `auto` (chosen from the trial's labels).
+    #[arg(long, default_value = "auto")]
     markerset: String,
     /// Start time (s), inclusive; snapped to the nearest sample.
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
@@ -65,16 +66,42 @@ pub struct SolveArgs {
     quiet: bool,
 }
 
-/// The built-in marker sets (`pig` is short for `plug-in-gait`).
-pub const BUILTIN_MARKERSETS: [&str; 4] = ["identity", "plug-in-gait", "pig", "gait2354"];
+/// The built-in marker sets (`pig` is short for `plug-in-gait`; `auto` chooses from the
+/// trial's labels).
+pub const BUILTIN_MARKERSETS: [&str; 6] = [
+    "auto",
+    "identity",
+    "plug-in-gait",
+    "pig",
+    "gait2354",
+    "joint-centres",
+];
 
 /// Resolves a marker-set argument (given after `flag`, for messages): a built-in name or a
-/// marker-set file.
-pub fn load_markerset(arg: &str, fig: &anatomik::model::Figure, flag: &str) -> Result<MarkerSet> {
+/// marker-set file. `auto` detects the set from `trial`'s labels (the identity set without a
+/// trial) and says why in the returned note.
+pub fn load_markerset(
+    arg: &str,
+    fig: &anatomik::model::Figure,
+    trial: Option<&anatomik::io::MarkerTrajectories>,
+    flag: &str,
+) -> Result<(MarkerSet, Option<String>)> {
+    if arg == "auto" {
+        let d = match trial {
+            Some(t) => anatomik::ik::detect_markerset(fig, &t.labels, &t.kinds),
+            None => anatomik::ik::detect_markerset(fig, &[], &[]),
+        };
+        return Ok((d.set, Some(format!("marker set {}", d.reason))));
+    }
+    Ok((load_named_markerset(arg, fig, flag)?, None))
+}
+
+fn load_named_markerset(arg: &str, fig: &anatomik::model::Figure, flag: &str) -> Result<MarkerSet> {
     Ok(match arg {
         "identity" => MarkerSet::identity(fig),
         "plug-in-gait" | "pig" => MarkerSet::plug_in_gait(),
         "gait2354" => MarkerSet::gait2354(),
+        "joint-centres" => MarkerSet::joint_centres(),
         path if !std::path::Path::new(path).exists() => {
             return Err(unknown_builtin_or_file(
                 flag,
@@ -416,6 +443,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
     let mut options = IkOptions::default();
     options.solver.loss = parse_loss(&args.loss)?;
     options.solver.loss_block_size = 3;
+    let mut markerset_note = None;
     let (set, set_name) = match setup_plan {
         Some((setup, plan, name)) => {
             for w in setup.warnings.iter().chain(&plan.notes) {
@@ -425,12 +453,18 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
             options.coordinate_tasks = plan.coordinate_tasks;
             (plan.markers, name)
         }
-        None => (
-            load_markerset(&args.markerset, fig, "--markerset")?,
-            args.markerset.clone(),
-        ),
+        None => {
+            let (set, note) = load_markerset(&args.markerset, fig, Some(&traj), "--markerset")?;
+            if let Some(note) = &note
+                && !args.quiet
+            {
+                errln!("note: {note}");
+            }
+            markerset_note = note;
+            (set, args.markerset.clone())
+        }
     };
-    let map = set.resolve(fig, &traj.labels, &set_name)?;
+    let map = set.resolve_trial(fig, &traj, &set_name)?;
     // Model outputs stored as points (angles, powers) are not markers: no note about them.
     let unused: Vec<&str> = map
         .unused_labels
@@ -496,6 +530,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
         errln!("warning: {w}");
     }
     let mut summary = summarize(&m.source, &trial, &sol, &map, notes);
+    summary.markerset = Some(markerset_note.unwrap_or_else(|| set_name.clone()));
     summary.setup = inputs.setup.map(|(_, paths)| paths);
     summary.lab_frame = Some(lab);
     for c in &summary.coordinates_on_bounds {

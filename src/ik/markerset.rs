@@ -22,13 +22,20 @@
 //! ```
 //!
 //! Labels match exactly, or after a vendor subject prefix (`"Subject1:LASI"` matches `LASI`).
-//! File labels the set does not name are ignored and reported.
+//! File labels the set does not name are ignored and reported. Points that are not markers
+//! never match: those a file marks as model outputs (Plug-in Gait angles, forces, …) and
+//! Plug-in Gait's virtual segment points (`PELO`, `LFEA`, `RTOL`, …; [`super::detect`]).
+//!
+//! A set whose header says `partial_models = true` may name markers a model lacks; those entries
+//! are skipped (the built-in sets span the whole body and serve the lower-body models too).
+//! Otherwise such an entry is an error ([`MarkerSetError::UnknownModelMarker`]).
 
 use std::collections::HashMap;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use crate::io::{MarkerTrajectories, PointKind};
 use crate::math::Real;
 use crate::model::{Figure, MarkerId};
 
@@ -71,6 +78,9 @@ pub struct MarkerSetHeader {
     /// Free text.
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub description: String,
+    /// Entries naming markers a model lacks are skipped instead of rejected.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub partial_models: bool,
 }
 
 /// `[[marker]]`.
@@ -105,6 +115,8 @@ pub struct MarkerSet {
     pub fixed: Vec<(String, bool)>,
     /// Marker-pair measurements for calibration.
     pub measurements: Vec<Measurement>,
+    /// Entries naming markers the model lacks are skipped (`partial_models = true`).
+    pub partial_models: bool,
 }
 
 /// Why a marker set was rejected.
@@ -201,6 +213,7 @@ impl MarkerSet {
             entries,
             fixed,
             measurements: f.measurements,
+            partial_models: f.markerset.partial_models,
         })
     }
 
@@ -233,10 +246,17 @@ impl MarkerSet {
                 .collect(),
             fixed: Vec::new(),
             measurements: Vec::new(),
+            partial_models: false,
         }
     }
 
-    /// The built-in Plug-in Gait lower-body set (`datasets/markersets/plug-in-gait.toml`).
+    /// The built-in Plug-in Gait full-body set (`datasets/markersets/plug-in-gait.toml`); with
+    /// a lower-body model its upper-body entries are skipped.
+    ///
+    /// ```
+    /// let set = anatomik::ik::MarkerSet::plug_in_gait();
+    /// assert!(set.entries.iter().any(|(l, _, _)| l == "LWRA"));
+    /// ```
     pub fn plug_in_gait() -> MarkerSet {
         MarkerSet::parse(
             include_str!("../../datasets/markersets/plug-in-gait.toml"),
@@ -245,8 +265,9 @@ impl MarkerSet {
         .expect("the built-in marker set is valid")
     }
 
-    /// The built-in OpenSim gait2354 lower-body set (`datasets/markersets/gait2354.toml`): the
-    /// gait2354 names (`R.ASIS`, `V.Sacral`, `R.Thigh.Upper`, …) on the built-in models.
+    /// The built-in OpenSim gait2354 set (`datasets/markersets/gait2354.toml`): the gait2354
+    /// names (`R.ASIS`, `V.Sacral`, `R.Thigh.Upper`, `Sternum`, `R.Acromium`, `Top.Head`, …)
+    /// and gait2354-style arm names (`R.Elbow.Lat`, `R.Wrist.Rad`, …) on the built-in models.
     ///
     /// ```
     /// let set = anatomik::ik::MarkerSet::gait2354();
@@ -260,18 +281,83 @@ impl MarkerSet {
         .expect("the built-in marker set is valid")
     }
 
-    /// Resolves this set against a model and a trial's labels.
+    /// The built-in set of named joint-centre landmarks (`datasets/markersets/joint-centres.toml`,
+    /// docs/markersets.md): `pelvis_centre`, `lumbar_centre`, `neck_centre`, `head_top`, and
+    /// per side `hip_centre_r`, `knee_centre_r`, `ankle_centre_r`, `toe_centre_r`, `heel_r`,
+    /// `shoulder_centre_r`, `elbow_centre_r`, `wrist_centre_r` (and `_l`). BVH skeletons and
+    /// keypoint sets are mapped to these names.
+    ///
+    /// ```
+    /// let set = anatomik::ik::MarkerSet::joint_centres();
+    /// assert_eq!(set.entries.len(), 20);
+    /// ```
+    pub fn joint_centres() -> MarkerSet {
+        MarkerSet::parse(
+            include_str!("../../datasets/markersets/joint-centres.toml"),
+            "<builtin joint-centres>",
+        )
+        .expect("the built-in marker set is valid")
+    }
+
+    /// Resolves this set against a model and a trial's points: as [`MarkerSet::resolve`], with
+    /// the points' kinds (`kinds[i]` for `labels[i]`; a shorter or empty slice means markers):
+    /// model outputs never match a model marker.
     ///
     /// # Errors
-    /// [`MarkerSetError::UnknownModelMarker`] when the set names a marker the model lacks.
+    /// [`MarkerSetError::UnknownModelMarker`] when the set names a marker the model lacks
+    /// (unless the set is `partial_models`).
+    pub fn resolve_points(
+        &self,
+        fig: &Figure,
+        labels: &[String],
+        kinds: &[PointKind],
+        path: &str,
+    ) -> Result<MarkerMap, MarkerSetError> {
+        let outputs = super::detect::non_markers(labels, kinds);
+        self.resolve_excluding(fig, labels, &outputs, path)
+    }
+
+    /// [`MarkerSet::resolve_points`] on a trial's trajectories.
+    ///
+    /// # Errors
+    /// As [`MarkerSet::resolve_points`].
+    pub fn resolve_trial(
+        &self,
+        fig: &Figure,
+        traj: &MarkerTrajectories,
+        path: &str,
+    ) -> Result<MarkerMap, MarkerSetError> {
+        self.resolve_points(fig, &traj.labels, &traj.kinds, path)
+    }
+
+    /// Resolves this set against a model and a trial's labels (all taken as markers, except
+    /// Plug-in Gait's virtual segment points when the file has them; [`MarkerSet::resolve_points`]
+    /// also knows the file's model outputs).
+    ///
+    /// # Errors
+    /// [`MarkerSetError::UnknownModelMarker`] when the set names a marker the model lacks
+    /// (unless the set is `partial_models`).
     pub fn resolve(
         &self,
         fig: &Figure,
         labels: &[String],
         path: &str,
     ) -> Result<MarkerMap, MarkerSetError> {
+        self.resolve_points(fig, labels, &[], path)
+    }
+
+    fn resolve_excluding(
+        &self,
+        fig: &Figure,
+        labels: &[String],
+        excluded: &[bool],
+        path: &str,
+    ) -> Result<MarkerMap, MarkerSetError> {
         let mut by_label: HashMap<&str, usize> = HashMap::new();
         for (i, l) in labels.iter().enumerate() {
+            if excluded.get(i).copied().unwrap_or(false) {
+                continue;
+            }
             by_label.entry(l.as_str()).or_insert(i);
             // Vendor subject prefixes: "Subject:LASI".
             if let Some((_, bare)) = l.rsplit_once(':') {
@@ -282,14 +368,18 @@ impl MarkerSet {
         let mut used = vec![false; labels.len()];
         let mut absent = Vec::new();
         for (label, model, weight) in &self.entries {
-            let marker = fig
-                .marker_id(model)
-                .map_err(|_| MarkerSetError::UnknownModelMarker {
-                    path: path.into(),
-                    label: label.clone(),
-                    model: model.clone(),
-                    figure: fig.name().into(),
-                })?;
+            let marker = match fig.marker_id(model) {
+                Ok(m) => m,
+                Err(_) if self.partial_models => continue,
+                Err(_) => {
+                    return Err(MarkerSetError::UnknownModelMarker {
+                        path: path.into(),
+                        label: label.clone(),
+                        model: model.clone(),
+                        figure: fig.name().into(),
+                    });
+                }
+            };
             match by_label.get(label.as_str()) {
                 Some(&i) if !used[i] => {
                     used[i] = true;

@@ -95,6 +95,7 @@ pub fn plan_from_setup(fig: &Figure, setup: &IkSetup, path: &str) -> Result<Setu
             entries,
             fixed: Vec::new(),
             measurements: Vec::new(),
+            partial_models: false,
         },
         coordinate_tasks,
         time_range: setup.time_range,

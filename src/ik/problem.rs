@@ -253,12 +253,9 @@ impl Problem for TrackingProblem<'_> {
         let (_, w) = self.present_weight();
         self.scale = if w > 0.0 { 1.0 / w } else { 0.0 };
         let m = self.m;
-        let mut jac = jacobian;
-        if let Some(j) = jac.as_deref_mut() {
-            j.as_mut_slice().fill(0.0); // a memset; `DMatrix::fill` loops element by element
-        }
+        // The Jacobian arrives zeroed (the `Problem` contract): only non-zeros are written.
         // Column-major: entry (row, p) is at p·m + row.
-        let mut jac = jac.map(|j| j.as_mut_slice());
+        let mut jac = jacobian.map(|j| j.as_mut_slice());
         for (i, o) in self.observations.iter().enumerate() {
             let row = self.row_start[i];
             let rows = o.kind.rows();

@@ -4,7 +4,10 @@
 //!
 //! The curves are sampled every 5 % of the gait cycle from typical normal adult gait (Perry &
 //! Burnfield 2010; Winter 1991) and reduced to their first five harmonics. The left leg is the
-//! right leg half a cycle later.
+//! right leg half a cycle later. Whole-body figures also swing their arms (the shoulder ±15°
+//! about 5° of flexion, opposite to the leg of its side, and the elbow 12–28°, a normal-speed arm
+//! swing), hold their forearms neutral, and counter-rotate the trunk against the pelvis (±4°) with
+//! the head steadying (±2°).
 
 use nalgebra::UnitQuaternion;
 use rand::{RngExt, SeedableRng};
@@ -231,6 +234,33 @@ fn gait_pose(fig: &Figure, opts: &SynthOptions, t: Real, curves: &[(&str, Fourie
     set(&mut q, "pelvis_rx", r.x);
     set(&mut q, "pelvis_ry", r.y);
     set(&mut q, "pelvis_rz", r.z);
+    // The upper body, where the figure has one.
+    set(&mut q, "lumbar_rotation", -4.0 * DEG * (tau * phi).sin());
+    set(&mut q, "lumbar_extension", -2.0 * DEG);
+    set(&mut q, "neck_rotation", 2.0 * DEG * (tau * phi).sin());
+    for (side, offset, mirror) in [("r", 0.0, 1.0), ("l", 0.5, -1.0)] {
+        let w = tau * (phi + offset);
+        let flexion = (5.0 - 15.0 * w.cos()) * DEG;
+        let adduction = -6.0 * DEG;
+        let rotation = 10.0 * DEG;
+        set(&mut q, &format!("shoulder_flexion_{side}"), flexion);
+        set(&mut q, &format!("shoulder_adduction_{side}"), adduction);
+        set(&mut q, &format!("shoulder_rotation_{side}"), rotation);
+        // A rotation-vector shoulder: the same humerus orientation, flexion about Z, then
+        // adduction and rotation about the mirrored X and Y (docs/model.md § 3.3).
+        let r = (UnitQuaternion::from_axis_angle(&Vec3::z_axis(), flexion)
+            * UnitQuaternion::from_axis_angle(&Vec3::x_axis(), mirror * adduction)
+            * UnitQuaternion::from_axis_angle(&Vec3::y_axis(), mirror * rotation))
+        .scaled_axis();
+        for (k, c) in ["x", "y", "z"].iter().enumerate() {
+            set(&mut q, &format!("shoulder_r{c}_{side}"), r[k]);
+        }
+        set(
+            &mut q,
+            &format!("elbow_flexion_{side}"),
+            (20.0 - 8.0 * w.cos()) * DEG,
+        );
+    }
     q
 }
 

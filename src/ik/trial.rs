@@ -1220,11 +1220,21 @@ impl<'f> TrialSolver<'f> {
         secondary: &mut Vec<Real>,
     ) -> Finish {
         let x = self.x.clone();
-        if self
-            .problem
-            .evaluate(&x, &mut self.r, Some(&mut self.jac))
-            .is_err()
-        {
+        let mask: Vec<bool> = (0..self.problem.observations().len())
+            .map(|i| self.problem.is_present(i))
+            .collect();
+        // The Jacobian only for a rank check, when the present markers changed.
+        let cached = match &self.rank_cache {
+            Some((m, d)) if *m == mask => Some(*d),
+            _ => None,
+        };
+        let jac = if cached.is_none() {
+            self.jac.as_mut_slice().fill(0.0); // the `Problem` contract: a zeroed Jacobian
+            Some(&mut self.jac)
+        } else {
+            None
+        };
+        if self.problem.evaluate(&x, &mut self.r, jac).is_err() {
             return Finish {
                 determined: false,
                 objective: Real::NAN,
@@ -1233,12 +1243,9 @@ impl<'f> TrialSolver<'f> {
         let objective = 0.5 * self.r.norm_squared();
         self.problem.errors_from_state(errors);
         crate::kinematics::secondary_values_into(self.fig, self.problem.data(), secondary);
-        let mask: Vec<bool> = (0..self.problem.observations().len())
-            .map(|i| self.problem.is_present(i))
-            .collect();
-        let determined = match &self.rank_cache {
-            Some((m, d)) if *m == mask => *d,
-            _ => {
+        let determined = match cached {
+            Some(d) => d,
+            None => {
                 let d = self.rank_ok(depends);
                 self.rank_cache = Some((mask, d));
                 d
@@ -1264,8 +1271,7 @@ impl<'f> TrialSolver<'f> {
         if cols.is_empty() {
             return false;
         }
-        let j = self.jac.select_columns(cols.iter());
-        let jtj = j.tr_mul(&j);
+        let jtj = gram(&self.jac, &cols);
         let scale = jtj.diagonal().max();
         if scale <= 0.0 {
             return false;
@@ -1297,6 +1303,36 @@ impl<'f> TrialSolver<'f> {
 struct Finish {
     determined: bool,
     objective: Real,
+}
+
+/// `JᵀJ` over the columns `cols` of `j`, each dot product over the rows where both columns
+/// can be non-zero (an IK Jacobian is mostly zeros; the same trimming as the solver's normal
+/// matrix).
+fn gram(j: &DMatrix<Real>, cols: &[usize]) -> DMatrix<Real> {
+    let m = j.nrows();
+    let data = j.as_slice();
+    let ranges: Vec<(usize, usize)> = cols
+        .iter()
+        .map(|&c| {
+            let col = &data[c * m..(c + 1) * m];
+            let lo = col.iter().position(|&v| v != 0.0).unwrap_or(m);
+            let hi = m - col.iter().rev().position(|&v| v != 0.0).unwrap_or(m - lo);
+            (lo, hi.max(lo))
+        })
+        .collect();
+    let n = cols.len();
+    let mut g = DMatrix::zeros(n, n);
+    for a in 0..n {
+        for b in a..n {
+            let (lo, hi) = (ranges[a].0.max(ranges[b].0), ranges[a].1.min(ranges[b].1));
+            let v: Real = (lo..hi.max(lo))
+                .map(|r| data[cols[a] * m + r] * data[cols[b] * m + r])
+                .sum();
+            g[(a, b)] = v;
+            g[(b, a)] = v;
+        }
+    }
+    g
 }
 
 /// The objective and the marker RMS of given configurations (e.g. another tool's solution),

@@ -29,7 +29,15 @@ pub enum Region {
     Shank,
     /// Foot markers (heel, toe, metatarsals, hallux).
     Foot,
-    /// Anything else (trunk, arms, head).
+    /// Trunk markers (C7, T10, clavicle, sternum: on the torso).
+    Trunk,
+    /// Head markers.
+    Head,
+    /// Shoulder-girdle markers (acromion, scapula: on the clavicle or scapula).
+    Shoulder,
+    /// Arm markers (upper arm, elbow, forearm, wrist, hand).
+    Arm,
+    /// Anything else.
     Other,
 }
 
@@ -42,6 +50,8 @@ impl Region {
     /// assert_eq!(Region::of("RKNE", "femur_r"), Region::Knee);
     /// assert_eq!(Region::of("RTHI", "femur_r"), Region::Thigh);
     /// assert_eq!(Region::of("RMT5", "calcaneus_r"), Region::Foot);
+    /// assert_eq!(Region::of("RSHO", "scapula_r"), Region::Shoulder);
+    /// assert_eq!(Region::of("RWRA", "radius_r"), Region::Arm);
     /// ```
     pub fn of(label: &str, link: &str) -> Region {
         let label = label.to_ascii_uppercase();
@@ -61,6 +71,14 @@ impl Region {
             Region::Shank
         } else if has(&["calc", "talus", "toe", "foot", "metatars"]) {
             Region::Foot
+        } else if has(&["torso", "thorax", "trunk", "chest", "abdomen", "spine"]) {
+            Region::Trunk
+        } else if has(&["head", "neck", "skull"]) {
+            Region::Head
+        } else if has(&["clavic", "scapul", "clavscap", "shoulder"]) {
+            Region::Shoulder
+        } else if has(&["humer", "ulna", "radius", "hand", "arm", "wrist"]) {
+            Region::Arm
         } else {
             Region::Other
         }
@@ -74,6 +92,10 @@ impl Region {
             Region::Knee => "knee",
             Region::Shank => "shank",
             Region::Foot => "foot",
+            Region::Trunk => "trunk",
+            Region::Head => "head",
+            Region::Shoulder => "shoulder",
+            Region::Arm => "arm",
             Region::Other => "other",
         }
     }

@@ -50,6 +50,10 @@ pub struct TrialSummary {
     /// when the caller states it (`anatomik solve` and `compare` do).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub lab_frame: Option<LabToWorld>,
+    /// The marker set used, and why when it was detected from the trial's labels
+    /// (`--markerset auto`, the default), when the caller states it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub markerset: Option<String>,
     /// Trial labels the marker set does not use.
     pub unused_labels: Vec<String>,
     /// Marker-set labels the trial lacks.
@@ -189,6 +193,7 @@ pub fn summarize(
         unobserved_coordinates: sol.never_observed.clone(),
         coordinates_on_bounds: sol.coordinates_on_bounds(BOUND_CONTACT_FRACTION),
         lab_frame: None,
+        markerset: None,
         unused_labels: map.unused_labels.clone(),
         absent_labels: map.absent_labels.clone(),
         warnings: warnings

@@ -58,6 +58,10 @@ pub const WRIST: [Real; 3] = [-0.008797, -0.235841, 0.01361];
 /// capitate); the deviation axis is placed this far distal along the hand.
 pub const WRIST_AXIS_OFFSET: Real = 0.0039;
 
+/// The default forearm pronation: the neutral forearm (thumb forward), 90° from the anatomical
+/// position.
+pub const NEUTRAL_PRONATION_DEG: Real = 90.0;
+
 /// The Rajagopal 2016 elbow flexion axis in the humerus frame.
 pub fn elbow_axis() -> Vec3 {
     rotation_from_euler_xyz_body(&Vec3::from(ELBOW_EULER)) * Vec3::z()
@@ -373,11 +377,13 @@ fn arm(anatomical: bool, side: Side) -> Vec<LinkSection> {
     // Radioulnar joint: the radius frame sits at the radial head.
     let head = cft * v(RADIOULNAR);
     let mut radioulnar = joint(n("radioulnar"), at(mirror_point(side, arr(head))));
+    // Zero is Rajagopal's (the anatomical position, palm forward); the default is the neutral
+    // forearm of a hanging arm (thumb forward), where cold starts begin.
     radioulnar.coordinates = vec![coord(
         &n("forearm_pronation"),
         Quantity::Angle,
-        Some([-20.0, 170.0]),
-        0.0,
+        Some([-20.0, 180.0]),
+        NEUTRAL_PRONATION_DEG,
     )];
     let wrist_in_ulna = cft * (v(RADIOULNAR) + v(WRIST));
     radioulnar.motions = vec![if anatomical {
@@ -440,9 +446,12 @@ fn arm(anatomical: bool, side: Side) -> Vec<LinkSection> {
 
 /// Plug-in Gait upper-body markers and the gait2354 sternum, on the built-in frames. Rest
 /// positions of the torso markers are in the torso frame (gait2392/Rajagopal 2016: C7, CLAV;
-/// the sternum from gait2354's `Sternum`), the arm markers in Rajagopal 2016's humerus, radius
-/// and hand frames (`RLEL`, `RMEL`, `RFAradius`, `RFAulna`), converted here to the built-in
-/// link frames. Skin and wand markers are not `fixed` (calibration places them).
+/// the sternum from gait2354's `Sternum`; T10 and STRN, the 10th thoracic spinous process and
+/// the xiphoid, at typical adult distances below C7 and CLAV, 0.285 m and 0.18 m), the arm markers in Rajagopal 2016's humerus, radius and hand frames (`RLEL`,
+/// `RMEL`, `RFAradius`, `RFAulna`), converted here to the built-in link frames. Skin and wand
+/// markers are not `fixed` (calibration places them), nor are the trunk's but C7: one rigid
+/// torso stands for the whole thoracic spine, so where T10, CLAV and STRN sit on it varies
+/// with the subject's posture and shape.
 pub fn markers() -> Vec<MarkerSection> {
     let m = |name: &str, link: &str, offset: Vec3, fixed: bool| MarkerSection {
         name: name.into(),
@@ -452,9 +461,9 @@ pub fn markers() -> Vec<MarkerSection> {
     };
     let mut out = vec![
         m("C7", "torso", Vec3::new(-0.085, 0.435, 0.0), true),
-        m("T10", "torso", Vec3::new(-0.10, 0.23, 0.0), true),
-        m("CLAV", "torso", Vec3::new(0.04, 0.38, 0.0), true),
-        m("STRN", "torso", Vec3::new(0.12, 0.196, 0.0), true),
+        m("T10", "torso", Vec3::new(-0.11, 0.15, 0.0), false),
+        m("CLAV", "torso", Vec3::new(0.04, 0.38, 0.0), false),
+        m("STRN", "torso", Vec3::new(0.12, 0.196, 0.0), false),
         m("STER", "torso", Vec3::new(0.07, 0.30, 0.0), false),
     ];
     for (name, x, z) in [
