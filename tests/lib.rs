@@ -21,3 +21,4 @@ mod limits;
 mod model;
 mod regression;
 mod report_browser;
+mod whole_body;

@@ -685,12 +685,26 @@ fn measure_scales(
 
 /// Each side's foot links (`talus_X`, `calcaneus_X` or `calcn_X`, `toes_X`), as groups.
 fn foot_groups(links: &[String]) -> Vec<Vec<String>> {
+    side_groups(links, &["talus", "calcaneus", "calcn", "toes"])
+}
+
+/// Each side's shoulder girdle (`clavicle_X`, `scapula_X`) and forearm with hand (`ulna_X`,
+/// `radius_X`, `hand_X`), as groups: no marker set observes the clavicle, the ulna or the
+/// hand's length on its own (Plug-in Gait: SHO on the scapula, WRA/WRB on the radius, one FIN).
+fn arm_groups(links: &[String]) -> Vec<Vec<String>> {
+    let mut out = side_groups(links, &["clavicle", "scapula"]);
+    out.extend(side_groups(links, &["ulna", "radius", "hand"]));
+    out
+}
+
+/// Per side suffix, the links whose name stem is one of `stems`, as groups of two or more.
+fn side_groups(links: &[String], stems: &[&str]) -> Vec<Vec<String>> {
     let mut by_side: Vec<(String, Vec<String>)> = Vec::new();
     for n in links {
         let Some((stem, side)) = n.rsplit_once('_') else {
             continue;
         };
-        if !matches!(stem, "talus" | "calcaneus" | "calcn" | "toes") {
+        if !stems.contains(&stem) {
             continue;
         }
         match by_side.iter_mut().find(|(s, _)| s == side) {
@@ -831,6 +845,7 @@ pub fn calibration_setup(
     if options.tie_feet {
         groups.extend(foot_groups(&link_names));
     }
+    groups.extend(arm_groups(&link_names));
     let group_of = |n: &str| groups.iter().position(|g| g.iter().any(|m| m == n));
     let mut scale_param = vec![None; link_names.len()];
     let mut group_param: HashMap<usize, usize> = HashMap::new();

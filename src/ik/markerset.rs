@@ -282,10 +282,10 @@ impl MarkerSet {
     }
 
     /// The built-in set of named joint-centre landmarks (`datasets/markersets/joint-centres.toml`,
-    /// docs/markersets.md): `pelvis_centre`, `lumbar_centre`, `neck_centre`, `head_top`, and
-    /// per side `hip_centre_r`, `knee_centre_r`, `ankle_centre_r`, `toe_centre_r`, `heel_r`,
-    /// `shoulder_centre_r`, `elbow_centre_r`, `wrist_centre_r` (and `_l`). BVH skeletons and
-    /// keypoint sets are mapped to these names.
+    /// docs/markersets.md): `pelvis_centre`, `lumbar`, `neck`, `head_top`, and per side
+    /// `hip_r`, `knee_r`, `ankle_r`, `mtp_r`, `heel_r`, `shoulder_r`, `elbow_r`, `wrist_r` (and
+    /// `_l`): the joint centres carry their joint's name. BVH mappings and keypoint sets name
+    /// the same points.
     ///
     /// ```
     /// let set = anatomik::ik::MarkerSet::joint_centres();

@@ -108,7 +108,7 @@ pub fn model_file(variant: Variant) -> ModelFile {
     if variant.whole_body() {
         links.extend(super::upper::links(variant));
         markers.extend(super::upper::markers());
-        markers.extend(super::upper::landmarks());
+        markers.extend(super::upper::landmarks(&links));
         // Grouped by link, in link order: the Jacobian's columns of one limb then touch one
         // run of rows, and the solver's normal matrix skips the rest (docs/benchmarks.md).
         let rank = |name: &str| links.iter().position(|l| l.name == name);

@@ -534,37 +534,51 @@ pub fn markers() -> Vec<MarkerSection> {
     out
 }
 
-/// The named joint-centre landmarks (`docs/model.md` § 3.5): one point per joint centre at
-/// the origin of the child link (where a BVH joint sits), plus the pelvis centre (midway
-/// between the hips), the head top (gait2354's `Top.Head`) and the heel (posterior-inferior
-/// calcaneus). All `fixed`. Names: `pelvis_centre`, `lumbar_centre`, `neck_centre`,
-/// `head_top`, and per side `hip_centre_r`, `knee_centre_r`, `ankle_centre_r`,
-/// `toe_centre_r` (the MTP joint), `heel_r`, `shoulder_centre_r`, `elbow_centre_r`,
-/// `wrist_centre_r` (and `_l`).
-pub fn landmarks() -> Vec<MarkerSection> {
+/// The names of the joint-centre landmarks that are joint centres: each is the name of the
+/// figure joint whose centre it marks (docs/markersets.md), so that a landmark means the same
+/// point here, in BVH mappings and in keypoint sets (`joint = "knee_r"`).
+pub const JOINT_CENTRES: [&str; 2] = ["lumbar", "neck"];
+
+/// The per-side joint-centre landmarks (with the suffix `_r` or `_l`).
+pub const SIDE_JOINT_CENTRES: [&str; 7] =
+    ["hip", "knee", "ankle", "mtp", "shoulder", "elbow", "wrist"];
+
+/// The named joint-centre landmarks (`docs/markersets.md`): a marker at each joint centre,
+/// named after the joint — the origin of the joint's frame, fixed in the parent link, where a
+/// BVH joint and a keypoint's `joint = ...` sit (the knee's centre is the femur-side frame the
+/// tibia rolls and slides under) — plus `pelvis_centre` (midway between the hips), `head_top`
+/// (gait2354's `Top.Head`) and `heel_r`/`heel_l` (posterior-inferior calcaneus). All `fixed`.
+/// Names: `pelvis_centre`, `lumbar`, `neck`, `head_top`, and per side `hip_r`, `knee_r`,
+/// `ankle_r`, `mtp_r`, `heel_r`, `shoulder_r`, `elbow_r`, `wrist_r` (and `_l`).
+///
+/// # Panics
+/// If `links` lacks one of the joints (the built-in figures have all of them).
+pub fn landmarks(links: &[LinkSection]) -> Vec<MarkerSection> {
     let m = |name: &str, link: &str, offset: [Real; 3]| MarkerSection {
         name: name.into(),
         link: link.into(),
         offset,
         fixed: true,
     };
-    let mut out = vec![
-        m("pelvis_centre", "pelvis", [-0.0707, -0.0661, 0.0]),
-        m("lumbar_centre", "torso", [0.0; 3]),
-        m("neck_centre", "head", [0.0; 3]),
-        m("head_top", "head", [0.02, 0.237, 0.0]),
-    ];
+    let centre = |joint: &str| {
+        let l = links
+            .iter()
+            .find(|l| l.joint.name == joint)
+            .unwrap_or_else(|| panic!("the built-in figure has a joint {joint}"));
+        m(
+            joint,
+            l.parent
+                .as_deref()
+                .expect("a joint centre has a parent link"),
+            l.joint.frame.translation.unwrap_or([0.0; 3]),
+        )
+    };
+    let mut out = vec![m("pelvis_centre", "pelvis", [-0.0707, -0.0661, 0.0])];
+    out.extend(JOINT_CENTRES.iter().map(|j| centre(j)));
+    out.push(m("head_top", "head", [0.02, 0.237, 0.0]));
     for s in ["r", "l"] {
-        for (name, link) in [
-            ("hip_centre", "femur"),
-            ("knee_centre", "tibia"),
-            ("ankle_centre", "talus"),
-            ("toe_centre", "toes"),
-            ("shoulder_centre", "humerus"),
-            ("elbow_centre", "ulna"),
-            ("wrist_centre", "hand"),
-        ] {
-            out.push(m(&format!("{name}_{s}"), &format!("{link}_{s}"), [0.0; 3]));
+        for j in SIDE_JOINT_CENTRES {
+            out.push(centre(&format!("{j}_{s}")));
         }
         out.push(m(
             &format!("heel_{s}"),
