@@ -590,3 +590,64 @@ fn issue_0012_full_body_sets_serve_lower_body_models() {
     )
     .unwrap();
 }
+
+/// OpenSim's gait2354 walk (subject01) solves on the whole body with the built-in gait2354 set
+/// (its own arm and head names mapped). Without the arm markers, the acromion markers (on the
+/// scapula, which follows the humeral elevation) do not determine the humerus: the arm is
+/// unobserved, not a reason to leave the frame undetermined (before the fix no frame solved).
+#[test]
+fn issue_0012_acromion_markers_without_arm_markers_leave_the_arm_unobserved() {
+    let Some(path) = crate::require_data!("opensim_gait2354/subject01_walk1.trc") else {
+        return;
+    };
+    let (traj, _) =
+        anatomik::io::trc::read_trc(&path, &anatomik::io::trc::TrcReadOptions::default()).unwrap();
+    let n = traj.num_samples();
+    let solve = |fig: &Figure, set: &MarkerSet| {
+        let map = set.resolve_trial(fig, &traj, "gait2354").unwrap();
+        solve_trial(
+            fig,
+            &traj,
+            &map,
+            &traj.up_axis.world_from_lab(),
+            0..n,
+            &IkOptions::default(),
+            &mut |_| {},
+        )
+        .unwrap()
+    };
+    for model in ["anatomical", "hinge"] {
+        let fig = Figure::builtin(model).unwrap();
+        let d = detect_markerset(&fig, &traj.labels, &traj.kinds);
+        assert_eq!(d.name, "gait2354", "{}", d.reason);
+        let full = solve(&fig, &d.set);
+        let mut no_arms = d.set.clone();
+        no_arms
+            .entries
+            .retain(|(l, _, _)| !["Bicep", "Elbow", "Wrist"].iter().any(|a| l.contains(a)));
+        let sol = solve(&fig, &no_arms);
+        println!(
+            "{model} subject01_walk1: {}/{n} solved, mean RMS {:.2} mm; without the arm markers {}/{n}, {:.2} mm",
+            full.solved(),
+            full.rms_stats().0 * 1e3,
+            sol.solved(),
+            sol.rms_stats().0 * 1e3
+        );
+        assert_eq!(full.solved(), n, "{model}");
+        assert!(
+            full.never_observed.is_empty()
+                || full.never_observed.iter().all(|c| c.starts_with("mtp")
+                    || c.starts_with("wrist")
+                    || c.starts_with("forearm")),
+            "{model}: {:?}",
+            full.never_observed
+        );
+        assert_eq!(sol.solved(), n, "{model} without arm markers");
+        for c in ["shoulder_flexion_r", "shoulder_rx_r", "elbow_flexion_l"] {
+            if fig.coordinate_id(c).is_ok() {
+                assert!(sol.never_observed.iter().any(|n| n == c), "{model}: {c}");
+            }
+        }
+        assert!(!sol.never_observed.iter().any(|n| n.starts_with("lumbar")));
+    }
+}

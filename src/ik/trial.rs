@@ -527,15 +527,11 @@ pub fn solve_trial(
     let free = unlocked_coordinates(fig);
     let mut solver = TrialSolver::new(fig, observations, &free, options, lm);
 
-    // Which coordinates does each observation depend on?
+    // Which coordinates does each observation observe?
     let depends: Vec<Vec<bool>> = map
         .pairs
         .iter()
-        .map(|p| {
-            (0..fig.nq())
-                .map(|c| fig.marker_depends_on(p.marker, CoordId(c as u32)))
-                .collect()
-        })
+        .map(|p| observed_coordinates(fig, fig.markers()[p.marker.index()].link))
         .collect();
     // A coordinate task determines its coordinate too.
     let mut tasked = vec![false; fig.nq()];
@@ -1303,6 +1299,39 @@ impl<'f> TrialSolver<'f> {
 struct Finish {
     determined: bool,
     objective: Real,
+}
+
+/// For each coordinate, whether a marker on `link` observes it: the coordinate drives a motion
+/// of a joint on the link's chain other than through an elevation driver. A shoulder girdle
+/// driven by the humeral elevation moves an acromion marker with the humerus's orientation,
+/// but only with its elevation (one number of three): the humerus is observed by markers on
+/// the arm, not by the acromion alone (issue 12: gait2354's acromion markers without arm
+/// markers left every frame undetermined).
+fn observed_coordinates(fig: &Figure, link: LinkId) -> Vec<bool> {
+    let mut out = vec![false; fig.nq()];
+    let mut l = Some(link);
+    while let Some(k) = l {
+        for m in fig.joint_motions(k) {
+            match &m.kind {
+                MotionKind::Scalar {
+                    driver: Driver::Elevation { .. },
+                    ..
+                } => {}
+                MotionKind::Scalar { driver, .. } => {
+                    for c in driver.coordinates() {
+                        out[c.index()] = true;
+                    }
+                }
+                MotionKind::Spherical { coordinates } => {
+                    for c in coordinates {
+                        out[c.index()] = true;
+                    }
+                }
+            }
+        }
+        l = fig.links()[k.index()].parent;
+    }
+    out
 }
 
 /// `JᵀJ` over the columns `cols` of `j`, each dot product over the rows where both columns
