@@ -14,7 +14,9 @@ fn bench(c: &mut Criterion) {
     let (traj, _) = read_trc(&path, &TrcReadOptions::default()).unwrap();
     let mut g = c.benchmark_group("ik trial");
     g.throughput(Throughput::Elements(traj.num_samples() as u64));
-    for model in ["anatomical", "hinge"] {
+    // The lower-body figures: this trial has lower-body markers only (benches/ik_whole_body.rs
+    // has the whole body).
+    for model in ["anatomical-lower", "hinge-lower"] {
         let fig = Figure::builtin(model).unwrap();
         let map = MarkerSet::identity(&fig)
             .resolve(&fig, &traj.labels, "identity")

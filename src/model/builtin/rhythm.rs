@@ -1,6 +1,6 @@
 //! The scapulohumeral rhythm of the built-in anatomical model: how the clavicle and the scapula
 //! follow the humeral elevation (a secondary motion, never free). The derivation and the
-//! numbers are in `docs/model.md` § 3.2.
+//! numbers are in `docs/model.md` § 3.3.
 //!
 //! Each girdle angle is an Euler angle of the bone relative to the thorax in the sequence of de
 //! Groot & Brand (2001) — clavicle: protraction about the vertical, then elevation; scapula:
