@@ -17,6 +17,7 @@ mod io_mot;
 mod io_opensim_setup;
 mod io_osim;
 mod io_trc;
+mod keypoints;
 mod kinematics;
 mod limits;
 mod model;

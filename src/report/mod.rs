@@ -18,4 +18,4 @@ pub use outputs::{
     TrialOutputOptions, TrialOutputs, write_trial_outputs, write_trial_outputs_with,
 };
 pub use study::{Study, StudyMarker, StudyPair, study, study_html};
-pub use summary::{PathOrigin, SetupPaths, TrialSummary, summarize};
+pub use summary::{CameraErrors, PathOrigin, SetupPaths, TrialSummary, camera_errors, summarize};
