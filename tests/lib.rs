@@ -21,6 +21,7 @@ mod keypoints;
 mod kinematics;
 mod limits;
 mod model;
+mod opensim_oracle;
 mod regression;
 mod report_browser;
 mod retarget;

@@ -13,6 +13,7 @@ mod output;
 mod batch;
 mod calibrate;
 mod compare;
+mod gait;
 mod inspect;
 mod keypoints;
 mod model_arg;

@@ -136,6 +136,10 @@ pub struct TrialSolution {
     pub secondary_quantities: Vec<Quantity>,
     /// Frames × secondary values (SI); NaN for unsolved frames.
     pub secondary: Vec<Vec<Real>>,
+    /// The secondary values that are coupled coordinates
+    /// ([`Figure::dependents`](crate::model::Figure::dependents)), as indices into
+    /// `secondary_names`: the `.mot` writer adds them as OpenSim's IK does.
+    pub coupled: Vec<usize>,
     /// Observation labels (columns of `errors`).
     pub labels: Vec<String>,
     /// Per observation: the camera (index in `cameras`) of a 2D observation, `None` for a 3D
@@ -676,6 +680,7 @@ pub fn solve_observations(
         secondary_names: Vec::new(),
         secondary_quantities: Vec::new(),
         secondary: Vec::with_capacity(frames.len()),
+        coupled: Vec::new(),
         labels,
         camera_of,
         cameras: cameras.to_vec(),
@@ -700,6 +705,9 @@ pub fn solve_observations(
         let mut data = fig.data();
         forward_kinematics(fig, &mut data, fig.default_q().as_slice());
         for s in secondary_values(fig, &data) {
+            if fig.dependent(&s.name).is_some() {
+                sol.coupled.push(sol.secondary_names.len());
+            }
             sol.secondary_names.push(s.name);
             sol.secondary_quantities.push(s.quantity);
         }

@@ -1,7 +1,9 @@
 //! Reports: trial summaries and the files a solve writes (joint curves, residuals, summary);
 //! model comparisons (paired statistics, plots, a self-contained HTML page).
 
+pub mod angles;
 mod compare;
+pub mod events;
 pub mod gait;
 mod html;
 mod outputs;

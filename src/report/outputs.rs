@@ -1,6 +1,7 @@
 //! The files `anatomik solve` writes for one trial, each written atomically:
 //!
-//! - `<stem>.mot`: OpenSim Storage, primary coordinates (degrees; metres for translations);
+//! - `<stem>.mot`: OpenSim Storage, primary coordinates then coupled ones (degrees; metres
+//!   for translations);
 //!   unsolved frames are omitted (OpenSim cannot read NaN) and listed in the residuals file;
 //! - `<stem>.csv`: time, primary and secondary values (degrees / metres); empty where unsolved
 //!   or not observed;
@@ -92,37 +93,36 @@ pub fn write_trial_outputs_with(
         std::io::Error::new(e.kind(), format!("{}: {e}", p.display()))
     };
 
-    // .mot: primary coordinates of solved frames (and the secondary motions, when asked).
+    // .mot: primary coordinates of solved frames, then the coupled coordinates (OpenSim's IK
+    // writes every coordinate of the model); with `secondary_in_mot`, every secondary motion.
     let time: Vec<Real> = sol.frames.iter().map(|f| f.time).collect();
-    let (names, data, rotational) = if options.secondary_in_mot {
-        let names: Vec<String> = sol
-            .coordinates
-            .iter()
-            .chain(&sol.secondary_names)
-            .cloned()
-            .collect();
-        let data: Vec<Real> = sol
-            .q
-            .iter()
-            .zip(&sol.secondary)
-            .flat_map(|(q, s)| q.iter().chain(s).copied())
-            .collect();
-        let rotational: Vec<bool> = sol
-            .quantities
-            .iter()
-            .chain(&sol.secondary_quantities)
-            .map(|q| *q == Quantity::Angle)
-            .collect();
-        (names, data, rotational)
+    let extra: Vec<usize> = if options.secondary_in_mot {
+        (0..sol.secondary_names.len()).collect()
     } else {
-        let data: Vec<Real> = sol.q.iter().flatten().copied().collect();
-        let rotational: Vec<bool> = sol
-            .quantities
-            .iter()
-            .map(|q| *q == Quantity::Angle)
-            .collect();
-        (sol.coordinates.clone(), data, rotational)
+        sol.coupled.clone()
     };
+    let data: Vec<Real> = sol
+        .q
+        .iter()
+        .zip(&sol.secondary)
+        .flat_map(|(q, s)| {
+            q.iter()
+                .copied()
+                .chain(extra.iter().map(|&k| s.get(k).copied().unwrap_or(Real::NAN)))
+        })
+        .collect();
+    let names: Vec<String> = sol
+        .coordinates
+        .iter()
+        .chain(extra.iter().map(|&k| &sol.secondary_names[k]))
+        .cloned()
+        .collect();
+    let rotational: Vec<bool> = sol
+        .quantities
+        .iter()
+        .chain(extra.iter().map(|&k| &sol.secondary_quantities[k]))
+        .map(|q| *q == Quantity::Angle)
+        .collect();
     let table = MotionTable::new(names, time.clone(), data).map_err(std::io::Error::other)?;
     write_atomic(&out.mot, |w| {
         write_mot_to(w, stem, &table, &rotational, &MotWriteOptions::default())

@@ -72,6 +72,13 @@ pub struct TrialSummary {
     /// output motion whether the setup or the command line named them.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub setup: Option<SetupPaths>,
+    /// The low-pass filter applied to the markers before IK (`solve --filter-hz`), if any.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub filter: Option<crate::signal::FilterReport>,
+    /// Gait events, cycles and the pelvis' reference frame (`anatomik solve`), when the trial
+    /// has the markers for them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gait: Option<super::events::GaitSummary>,
     /// With a BVH input (`anatomik retarget`, `compare` and `batch` on `.bvh`): the mapping,
     /// the unit and up axis and what decided them, the segment scales, the landmark notes.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -286,5 +293,7 @@ pub fn summarize(
         settings_hash: None,
         setup: None,
         retarget: None,
+        filter: None,
+        gait: None,
     }
 }
