@@ -688,6 +688,7 @@ impl Figure {
                 return Err(UnknownName {
                     kind: "new marker (unique, on a link, finite offset)",
                     name: m.name,
+                    note: String::new(),
                 });
             }
             fig.names

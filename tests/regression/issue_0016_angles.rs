@@ -21,6 +21,8 @@ fn solution(fig: &Figure, qs: Vec<Vec<f64>>) -> TrialSolution {
         secondary: vec![Vec::new(); n],
         coupled: Vec::new(),
         labels: Vec::new(),
+        camera_of: Vec::new(),
+        cameras: Vec::new(),
         errors: vec![Vec::new(); n],
         frames: (0..n)
             .map(|f| FrameReport {
@@ -30,6 +32,8 @@ fn solution(fig: &Figure, qs: Vec<Vec<f64>>) -> TrialSolution {
                 markers: 0,
                 rms: 0.0,
                 max: 0.0,
+                rms_px: f64::NAN,
+                max_px: f64::NAN,
                 worst: None,
                 iterations: 0,
                 termination: None,
