@@ -6,8 +6,8 @@
 use std::collections::HashMap;
 
 use anatomik::ik::{
-    CalibrationOptions, FrameStatus, IkOptions, MarkerSet, calibrate, detect_markerset,
-    scale_model, solve_trial,
+    CalibrationOptions, FrameStatus, IkOptions, MarkerSet, TrialSolution, calibrate,
+    detect_markerset, scale_model, solve_trial,
 };
 use anatomik::io::c3d::{C3dReadOptions, read_c3d};
 use anatomik::io::{LengthUnit, MarkerTrajectories, PointKind, UnitSource, UpAxis};
@@ -35,6 +35,21 @@ const FULL_BODY_STATIC: &str = "btk_PiG_Calibration-FlatFoot-One.c3d";
 fn read(name: &str) -> Option<MarkerTrajectories> {
     let path = crate::common::data(&format!("c3d/{name}"))?;
     Some(read_c3d(&path, &C3dReadOptions::default()).unwrap().0)
+}
+
+/// Every frame of `traj` solved with `set`, default options, the trial's own lab frame.
+fn solve_all(fig: &Figure, traj: &MarkerTrajectories, set: &MarkerSet) -> TrialSolution {
+    let map = set.resolve_trial(fig, traj, "set").unwrap();
+    solve_trial(
+        fig,
+        traj,
+        &map,
+        &traj.up_axis.world_from_lab(),
+        0..traj.num_samples(),
+        &IkOptions::default(),
+        &mut |_| {},
+    )
+    .unwrap()
 }
 
 fn q_with(fig: &Figure, values: &[(&str, Real)]) -> Vec<Real> {
@@ -474,16 +489,7 @@ fn issue_0012_every_frame_of_the_full_body_trials_is_solved() {
             let set = detect_markerset(&fig, &traj.labels, &traj.kinds).set;
             let map = set.resolve_trial(&fig, &traj, "auto").unwrap();
             let n = traj.num_samples();
-            let sol = solve_trial(
-                &fig,
-                &traj,
-                &map,
-                &traj.up_axis.world_from_lab(),
-                0..n,
-                &IkOptions::default(),
-                &mut |_| {},
-            )
-            .unwrap();
+            let sol = solve_all(&fig, &traj, &set);
             let (mean, max) = sol.rms_stats();
             println!(
                 "{model} {name}: {}/{n} solved, {} markers, mean RMS {:.1} mm, max {:.1} mm",
@@ -520,20 +526,8 @@ fn issue_0012_whole_body_synthetic_round_trip() {
         },
     )
     .unwrap();
-    let map = MarkerSet::plug_in_gait()
-        .resolve_trial(&fig, &t.markers, "pig")
-        .unwrap();
     let n = t.markers.num_samples();
-    let sol = solve_trial(
-        &fig,
-        &t.markers,
-        &map,
-        &t.markers.up_axis.world_from_lab(),
-        0..n,
-        &IkOptions::default(),
-        &mut |_| {},
-    )
-    .unwrap();
+    let sol = solve_all(&fig, &t.markers, &MarkerSet::plug_in_gait());
     let mut d = fig.data();
     let mut dt = fig.data();
     let (mut worst, mut at, mut sum, mut count) = (0.0f64, String::new(), 0.0, 0);
@@ -603,19 +597,7 @@ fn issue_0012_acromion_markers_without_arm_markers_leave_the_arm_unobserved() {
     let (traj, _) =
         anatomik::io::trc::read_trc(&path, &anatomik::io::trc::TrcReadOptions::default()).unwrap();
     let n = traj.num_samples();
-    let solve = |fig: &Figure, set: &MarkerSet| {
-        let map = set.resolve_trial(fig, &traj, "gait2354").unwrap();
-        solve_trial(
-            fig,
-            &traj,
-            &map,
-            &traj.up_axis.world_from_lab(),
-            0..n,
-            &IkOptions::default(),
-            &mut |_| {},
-        )
-        .unwrap()
-    };
+    let solve = |fig: &Figure, set: &MarkerSet| solve_all(fig, &traj, set);
     for model in ["anatomical", "hinge"] {
         let fig = Figure::builtin(model).unwrap();
         let d = detect_markerset(&fig, &traj.labels, &traj.kinds);

@@ -177,6 +177,14 @@ fn print_link(
             if c.locked { " locked" } else { "" }
         );
     }
+    for d in fig.dependents().iter().filter(|d| d.joint == link) {
+        outln!(
+            "{pad}    coupled coordinate {}: {} in {} (not solved for)",
+            d.name,
+            d.law.kind_name(),
+            fig.coordinates()[d.independent.index()].name
+        );
+    }
     for m in fig.joint_motions(link) {
         let what = match &m.kind {
             MotionKind::Spherical { .. } => "spherical rotation (rotation vector)".to_string(),
@@ -210,16 +218,18 @@ fn print_link(
                     Driver::Coordinate(c) => {
                         format!("primary {}", fig.coordinates()[c.index()].name)
                     }
-                    Driver::Coupled { coordinate, law } => format!(
-                        "secondary, {} in {}",
-                        law_kind(law),
-                        fig.coordinates()[coordinate.index()].name
-                    ),
+                    Driver::Coupled { coordinate, law } => {
+                        let kind = law.kind_name();
+                        format!(
+                            "secondary, {kind} in {}",
+                            fig.coordinates()[coordinate.index()].name
+                        )
+                    }
                     Driver::Elevation { source, law, .. } => {
                         let src = &fig.elevation_sources()[*source as usize];
                         format!(
                             "secondary, {} in the elevation of {}{}",
-                            law_kind(law),
+                            law.kind_name(),
                             fig.motions()[src.motion.index()].name,
                             if m.hidden { " (hidden)" } else { "" }
                         )
@@ -231,13 +241,4 @@ fn print_link(
         outln!("{pad}    motion {}: {what}", m.name);
     }
     Ok(())
-}
-
-fn law_kind(law: &anatomik::model::CouplingLaw) -> &'static str {
-    match law {
-        anatomik::model::CouplingLaw::Linear { .. } => "linear",
-        anatomik::model::CouplingLaw::Polynomial(_) => "polynomial",
-        anatomik::model::CouplingLaw::Spline(_) => "spline",
-        anatomik::model::CouplingLaw::Constant(_) => "constant",
-    }
 }

@@ -61,6 +61,10 @@ pub struct SolveArgs {
     out: Option<PathBuf>,
     #[command(flatten)]
     lab: LabArgs,
+    #[command(flatten)]
+    keypoints: Box<super::keypoints::KeypointArgs>,
+    #[command(flatten)]
+    gait: super::gait::GaitArgs,
     /// No progress bar and no summary on stdout.
     #[arg(long)]
     quiet: bool,
@@ -353,7 +357,92 @@ fn resolve_inputs(args: &SolveArgs) -> Result<Inputs> {
     })
 }
 
+/// `solve --keypoints … --cameras …`: the direct 2D fit, with the trial's 3D markers when a
+/// trial is given too.
+fn run_keypoints(args: &SolveArgs) -> Result<ExitCode> {
+    anyhow::ensure!(
+        args.setup.is_none() && args.static_trial.is_none(),
+        "--keypoints cannot be combined with --setup or --static"
+    );
+    let model = args.model.clone().unwrap_or_else(|| "anatomical".into());
+    let m = load_model(&model, "--model")?;
+    let fig = &m.figure;
+    let mut notes: Vec<String> = m
+        .warnings
+        .iter()
+        .map(|w| format!("{}: {w}", m.source))
+        .collect();
+    let up = args.lab.up.map(Into::into);
+    let trial = match &args.trial {
+        Some(t) => {
+            let (traj, warnings) = read_trial(t, args.lab.units, args.lab.up)?;
+            notes.extend(warnings.iter().map(|w| format!("{}: {w}", t.display())));
+            let (set, note) = load_markerset(&args.markerset, fig, Some(&traj), "--markerset")?;
+            if let Some(note) = &note
+                && !args.quiet
+            {
+                errln!("note: {note}");
+            }
+            let map = set.resolve_trial(fig, &traj, &args.markerset)?;
+            let lab = lab_to_world(fig, traj.up_axis, up);
+            Some((traj, map, lab.world_from_lab(), t.display().to_string()))
+        }
+        None => None,
+    };
+    let markers = trial
+        .as_ref()
+        .map(|(traj, map, wfl, _)| anatomik::ik::MixedMarkers {
+            traj,
+            map,
+            world_from_lab: wfl,
+        });
+    if markers.is_some() && args.loss != "linear" {
+        errln!("note: --loss applies per 3D marker, in millimetres, in a mixed 2D/3D fit");
+    }
+    let fit = super::keypoints::fit(fig, &args.keypoints, up, markers, args.quiet)?;
+    notes.extend(fit.notes);
+    let sol = fit.solution;
+    for w in &sol.warnings {
+        errln!("warning: {w}");
+    }
+    let stem = args.trial.as_deref().map_or(fit.stem.clone(), stem_of);
+    let trial_name = match &trial {
+        Some((_, _, _, name)) => format!("{name} + {}", fit.source),
+        None => fit.source.clone(),
+    };
+    let empty = anatomik::ik::MarkerMap {
+        pairs: Vec::new(),
+        unused_labels: Vec::new(),
+        absent_labels: Vec::new(),
+    };
+    let map = trial.as_ref().map_or(&empty, |t| &t.1);
+    let summary = summarize(&m.source, &trial_name, &sol, map, notes);
+    let out_dir = args.out.clone().unwrap_or_else(|| ".".into());
+    let out = write_trial_outputs(&out_dir, &stem, &sol, &summary)?;
+    if !args.quiet {
+        let printed = serde_json::json!({
+            "model": summary.model,
+            "trial": summary.trial,
+            "frames": summary.frames,
+            "solved": summary.solved,
+            "mean_rms_mm": summary.mean_rms_mm,
+            "cameras": summary.cameras,
+            "seconds": summary.seconds,
+            "frames_per_second": summary.frames_per_second,
+            "iterations_per_frame": summary.iterations_per_frame,
+            "unobserved_coordinates": summary.unobserved_coordinates,
+            "coordinates_on_bounds": summary.coordinates_on_bounds,
+            "outputs": [out.mot, out.csv, out.residuals, out.summary],
+        });
+        outln!("{}", serde_json::to_string_pretty(&printed)?);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 pub fn run(args: SolveArgs) -> Result<ExitCode> {
+    if args.keypoints.active() {
+        return run_keypoints(&args);
+    }
     let inputs = resolve_inputs(&args)?;
     let stem = inputs.stem.clone();
     let calibrated;
@@ -426,11 +515,12 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
             }
         },
     );
-    let (traj, warnings) = match &inputs.trial_flag {
+    let (mut traj, warnings) = match &inputs.trial_flag {
         Some(flag) => read.with_context(|| flag.clone())?,
         None => read?,
     };
     let trial = inputs.trial.display().to_string();
+    let filter = super::gait::filter(&args.gait, &mut traj, &trial)?;
     let mut notes: Vec<String> = m
         .warnings
         .iter()
@@ -509,7 +599,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
     if !args.quiet {
         errln!("note: lab frame: {lab}");
     }
-    let sol = solve_trial(
+    let mut sol = solve_trial(
         fig,
         &traj,
         &map,
@@ -522,19 +612,41 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
             }
         },
     )
-    .with_context(|| format!("solving {trial} with marker set {set_name}"))?;
+    .with_context(|| {
+        format!(
+            "solving {trial} with model {} and marker set {set_name}",
+            m.source
+        )
+    })?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }
     for w in &sol.warnings {
         errln!("warning: {w}");
     }
+    let gait = super::gait::analyse(&args.gait, fig, &traj, &lab.world_from_lab(), &mut sol);
     let mut summary = summarize(&m.source, &trial, &sol, &map, notes);
     summary.markerset = Some(markerset_note.unwrap_or_else(|| set_name.clone()));
     summary.setup = inputs.setup.map(|(_, paths)| paths);
     summary.lab_frame = Some(lab);
+    super::gait::record(&gait, filter, &mut summary);
     for c in &summary.coordinates_on_bounds {
         errln!("warning: {trial}: {c}");
+    }
+    let mut gait_notes = Vec::new();
+    let gait_files = super::gait::write_outputs(
+        &args.gait,
+        &gait,
+        fig,
+        &sol,
+        &inputs.trial,
+        &inputs.out,
+        &stem,
+        &mut gait_notes,
+    )?;
+    for n in gait_notes {
+        errln!("note: {n}");
+        summary.warnings.push(n);
     }
     let out = write_trial_outputs(&inputs.out, &stem, &sol, &summary)?;
     if !args.quiet {
@@ -553,6 +665,16 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
             "lab_frame": summary.lab_frame,
             "outputs": [out.mot, out.csv, out.residuals, out.summary],
         });
+        if !gait_files.is_empty() {
+            printed["outputs"]
+                .as_array_mut()
+                .expect("an array")
+                .extend(gait_files.iter().map(|p| serde_json::json!(p)));
+        }
+        if let Some(g) = &summary.gait {
+            printed["gait_events"] = serde_json::json!(g.events.len());
+            printed["gait_cycles"] = serde_json::json!(g.cycles.len());
+        }
         if let Some(setup) = &summary.setup {
             printed["setup"] = serde_json::to_value(setup)?;
         }

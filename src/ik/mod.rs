@@ -7,13 +7,16 @@
 //! ([`ObservationKind`]); both enter the same problem as residual blocks.
 
 pub mod calibration;
+pub mod camera;
 pub mod detect;
 pub mod functional;
+pub mod keypoints;
 mod lab;
 mod markerset;
 mod observation;
 pub mod opensim;
 mod problem;
+pub mod retarget;
 pub mod synthetic;
 mod trial;
 
@@ -21,17 +24,25 @@ pub use calibration::{
     Calibration, CalibrationError, CalibrationOptions, CalibrationReport, FunctionalTrial,
     MarkerFit, SegmentScale, average_frames, calibrate, calibrate_functional, scale_model,
 };
+pub use camera::{camera_in_world, triangulate};
 pub use detect::{Detection, detect_markerset};
 pub use functional::{FunctionalCentre, functional_joint_centre};
+pub use keypoints::{
+    KeypointSet, KeypointSetError, KeypointTrial, Landmarks, MixedMarkers, solve_keypoints,
+};
 pub use lab::{LabDecidedBy, LabRotation, LabToWorld, lab_to_world};
 pub use markerset::{
     MappedMarker, MarkerMap, MarkerSet, MarkerSetEntry, MarkerSetError, MarkerSetFile,
     MarkerSetHeader, Measurement,
 };
-pub use observation::{Camera, Observation, ObservationKind, Pinhole};
+pub use observation::{Camera, METRES_PER_PIXEL, Observation, ObservationKind, Projection};
 pub use problem::{CoordinateTask, TrackingProblem};
+pub use retarget::{
+    FigureBvhOptions, RetargetError, RetargetFigure, RetargetOptions, RetargetReport, Retargeted,
+    SkeletonLandmarks, SkeletonMapping, figure_bvh, joint_translates, retarget,
+};
 pub use trial::{
-    BOUND_CONTACT_FRACTION, BoundContact, BoundSide, FrameReport, FrameStatus, IkError, IkOptions,
-    NoSolution, TrialSolution, WEIGHT_RATIO_WARN, evaluate_configurations, max_weight_ratio,
-    solve_trial,
+    BOUND_CONTACT_FRACTION, BoundContact, BoundSide, FrameReport, FrameSource, FrameStatus,
+    IkError, IkOptions, NoSolution, TrialSolution, WEIGHT_RATIO_WARN, evaluate_configurations,
+    max_weight_ratio, solve_observations, solve_trial,
 };

@@ -12,8 +12,8 @@ use serde::{Deserialize, Serialize};
 
 use super::figure::{CoordId, LinkId, MarkerId, MotionId};
 use super::figure::{
-    Coordinate, Driver, ElevationSource, Figure, FigureParameters, Geometry, Joint, LabFrame, Link,
-    Marker, Motion, MotionKind, Names, Quantity, Readout,
+    Coordinate, DependentCoordinate, Driver, ElevationSource, Figure, FigureParameters, Geometry,
+    Joint, LabFrame, Link, Marker, Motion, MotionKind, Names, Quantity, Readout,
 };
 use super::{CouplingLaw, CubicSpline, HelicalError, HelicalStep, HelicalTable, SplineKind};
 use crate::math::{
@@ -232,6 +232,24 @@ pub struct CoordinateSection {
     /// ([`Coordinate::bounds`](crate::model::Coordinate::bounds)).
     #[serde(default = "yes", skip_serializing_if = "is_true")]
     pub clamped: bool,
+    /// Present: a coupled (dependent) coordinate, a function of another coordinate (OpenSim's
+    /// `CoordinateCouplerConstraint`). It is not solved for: the motions it drives become
+    /// secondary motions of that coordinate, and it is reported with the secondary values. Its
+    /// `range` is then advisory and `default`, `locked` and `clamped` do not apply.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub coupled: Option<CoupledSpec>,
+}
+
+/// `coupled = { coordinate = "knee_angle_r", law = { linear = [1, 0] } }`: a dependent
+/// coordinate's independent coordinate and law. The law takes the independent coordinate in
+/// its unit (file units) and gives the dependent one in its own.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CoupledSpec {
+    /// The independent coordinate (a primary coordinate, or another coupled one).
+    pub coordinate: String,
+    /// The law.
+    pub law: CouplingSpec,
 }
 
 fn yes() -> bool {
@@ -683,6 +701,10 @@ impl Figure {
     }
 }
 
+/// The largest position or offset (m, per component) a model file may give: beyond any lab and
+/// any segment, and small enough that squared errors of IK stay finite.
+pub const MAX_MODEL_LENGTH_M: Real = 1e3;
+
 struct Builder<'a> {
     file: &'a ModelFile,
     path: &'a str,
@@ -734,6 +756,7 @@ impl Builder<'_> {
             joints: Vec::new(),
             motions: Vec::new(),
             coordinates: Vec::new(),
+            dependents: Vec::new(),
             markers: Vec::new(),
             elevation_sources: Vec::new(),
             dofs: Vec::new(),
@@ -748,6 +771,7 @@ impl Builder<'_> {
         // Links, joints and coordinates first (motions may name coordinates of later joints).
         let mut joint_where: HashMap<&str, String> = HashMap::new();
         let mut coord_where: HashMap<&str, String> = HashMap::new();
+        let mut dependents = Vec::new();
         for (new, &i) in order.iter().enumerate() {
             let l = &file.links[i];
             let id = LinkId(new as u32);
@@ -766,6 +790,21 @@ impl Builder<'_> {
                     return Err(self.duplicate("coordinate", &c.name, first, cw));
                 }
                 let s = self.units.of(c.quantity);
+                if c.coupled.is_some() {
+                    if c.locked {
+                        self.warnings.push(ModelWarning {
+                            element: cw.clone(),
+                            message: "is coupled to another coordinate: `locked` does not apply"
+                                .into(),
+                        });
+                    }
+                    let range = match c.range {
+                        Some([lo, hi]) if lo <= hi => (lo * s, hi * s),
+                        _ => (Real::NEG_INFINITY, Real::INFINITY),
+                    };
+                    dependents.push((id, c, cw, range));
+                    continue;
+                }
                 let range = match c.range {
                     Some([lo, hi]) => {
                         if lo.is_nan() || hi.is_nan() || lo > hi {
@@ -798,6 +837,8 @@ impl Builder<'_> {
                 });
             }
         }
+
+        self.resolve_dependents(&mut fig, &dependents)?;
 
         let mut motion_where: HashMap<String, String> = HashMap::new();
         let mut driven: HashSet<CoordId> = HashSet::new();
@@ -871,7 +912,7 @@ impl Builder<'_> {
                         marker: m.name.clone(),
                         link: m.link.clone(),
                     })?;
-            let offset = self.vec(m.offset, &w, "offset")? * len;
+            let offset = self.position(m.offset, &w, "offset")?;
             fig.names
                 .markers
                 .insert(m.name.clone(), MarkerId(fig.markers.len() as u32));
@@ -1051,6 +1092,24 @@ impl Builder<'_> {
         Ok(Vec3::from(v))
     }
 
+    /// A position or offset in the file's length unit, in metres: finite and within
+    /// [`MAX_MODEL_LENGTH_M`] of its frame's origin (a marker 1e200 m from its segment builds,
+    /// but no human figure has one, and its squared error overflows every fit).
+    fn position(&self, v: [Real; 3], element: &str, field: &str) -> Result<Vec3, ModelError> {
+        let p = self.vec(v, element, field)? * self.units.length();
+        let d = p.amax();
+        if d > MAX_MODEL_LENGTH_M {
+            return Err(self.invalid(
+                element,
+                format!(
+                    "{field} {v:?} lies {d:.3e} m from its frame's origin, beyond the {MAX_MODEL_LENGTH_M} m \
+                     any figure needs (a wrong unit or a corrupt number?)"
+                ),
+            ));
+        }
+        Ok(p)
+    }
+
     fn axis(&mut self, v: [Real; 3], element: &str) -> Result<Unit<Vec3>, ModelError> {
         let a = self.vec(v, element, "axis")?;
         // Normalised by the largest component first: `a.norm()` overflows to ∞ for
@@ -1080,8 +1139,7 @@ impl Builder<'_> {
     }
 
     fn frame(&self, f: &FrameSpec, element: &str) -> Result<Iso3, ModelError> {
-        let t = self.vec(f.translation.unwrap_or([0.0; 3]), element, "translation")?
-            * self.units.length();
+        let t = self.position(f.translation.unwrap_or([0.0; 3]), element, "translation")?;
         let rot = match (&f.rotation, &f.euler_xyz) {
             (Some(_), Some(_)) => {
                 return Err(
@@ -1221,14 +1279,40 @@ impl Builder<'_> {
             .coordinate
             .as_ref()
             .ok_or_else(|| self.invalid(el, "needs `coordinate`"))?;
-        let coord = self.coord(fig, cname, el)?;
-        let cq = fig.coordinates[coord.index()].quantity;
+        let dependent = fig.names.dependents.get(cname.as_str()).copied();
+        let (coord, cq) = match dependent {
+            Some(d) => (fig.dependents[d].independent, fig.dependents[d].quantity),
+            None => {
+                let c = self.coord(fig, cname, el)?;
+                (c, fig.coordinates[c.index()].quantity)
+            }
+        };
         let (geometry, out_q) = self.scalar_geometry(m, el)?;
-        if m.hidden && m.coupling.is_none() {
+        if m.hidden && m.coupling.is_none() && dependent.is_none() {
             return Err(self.invalid(el, "only a secondary (coupled) motion can be `hidden`"));
         }
-        let driver = match &m.coupling {
-            None => {
+        let driver = match (&m.coupling, dependent) {
+            // Driven by a coupled coordinate: a secondary motion of its independent one.
+            (coupling, Some(d)) => {
+                let outer = match coupling {
+                    None if cq != out_q => {
+                        return Err(self.invalid(
+                            el,
+                            format!("coordinate {cname:?} is a{} but this motion needs a{}; use a `coupling`", article(cq), article(out_q)),
+                        ));
+                    }
+                    None => CouplingLaw::Linear {
+                        slope: 1.0,
+                        intercept: 0.0,
+                    },
+                    Some(spec) => self.law(spec, self.units.of(cq), self.units.of(out_q), el)?,
+                };
+                Driver::Coupled {
+                    coordinate: coord,
+                    law: outer.compose(fig.dependents[d].law.clone()),
+                }
+            }
+            (None, None) => {
                 if cq != out_q {
                     return Err(self.invalid(
                         el,
@@ -1253,7 +1337,7 @@ impl Builder<'_> {
                 }
                 Driver::Coordinate(coord)
             }
-            Some(spec) => Driver::Coupled {
+            (Some(spec), None) => Driver::Coupled {
                 coordinate: coord,
                 law: self.law(spec, self.units.of(cq), self.units.of(out_q), el)?,
             },
@@ -1265,6 +1349,16 @@ impl Builder<'_> {
                 return Err(self.invalid(el, "a secondary (coupled) motion needs a `name`"));
             }
         };
+        // A motion may share its name with a coupled coordinate only when it is that
+        // coordinate's value (driven by it directly): the readouts then report it once.
+        if fig.names.dependents.contains_key(name.as_str())
+            && (m.coordinate.as_deref() != Some(name.as_str()) || m.coupling.is_some())
+        {
+            return Err(self.invalid(
+                el,
+                format!("the motion's name {name:?} is that of a coupled coordinate; rename one"),
+            ));
+        }
         Ok(vec![Motion {
             name,
             kind: MotionKind::Scalar { geometry, driver },
@@ -1283,7 +1377,7 @@ impl Builder<'_> {
         let ang = self.units.angle();
         Ok(if let Some(r) = &m.rotation {
             let axis = self.axis(r.axis, el)?;
-            let point = self.vec(r.point.unwrap_or([0.0; 3]), el, "point")? * len;
+            let point = self.position(r.point.unwrap_or([0.0; 3]), el, "point")?;
             let pitch = r.pitch.unwrap_or(0.0) * len / ang;
             (
                 Geometry::Rotation(Screw { axis, point, pitch }),
@@ -1409,6 +1503,68 @@ impl Builder<'_> {
         Ok(())
     }
 
+    /// Resolves every coupled coordinate to a law of a primary one (following chains, which
+    /// must end in a primary coordinate), into `fig.dependents` in declaration order.
+    fn resolve_dependents(
+        &self,
+        fig: &mut Figure,
+        deps: &[(LinkId, &CoordinateSection, String, (Real, Real))],
+    ) -> Result<(), ModelError> {
+        let by_name: HashMap<&str, usize> = deps
+            .iter()
+            .enumerate()
+            .map(|(i, d)| (d.1.name.as_str(), i))
+            .collect();
+        for (i, (joint, c, cw, range)) in deps.iter().enumerate() {
+            let mut law = CouplingLaw::Linear {
+                slope: 1.0,
+                intercept: 0.0,
+            };
+            let mut chain = vec![c.name.clone()];
+            let mut at = i;
+            let independent = loop {
+                let (_, d, dw, _) = &deps[at];
+                let spec = d.coupled.as_ref().expect("dependents are coupled");
+                let el = format!("{dw} › coupled");
+                let (iq, next) = match by_name.get(spec.coordinate.as_str()) {
+                    Some(&j) => (deps[j].1.quantity, Some(j)),
+                    None => {
+                        let id = self.coord(fig, &spec.coordinate, &el)?;
+                        (fig.coordinates[id.index()].quantity, None)
+                    }
+                };
+                let step =
+                    self.law(&spec.law, self.units.of(iq), self.units.of(d.quantity), &el)?;
+                law = law.compose(step);
+                match next {
+                    None => break fig.names.coordinates[spec.coordinate.as_str()],
+                    Some(j) => {
+                        chain.push(deps[j].1.name.clone());
+                        if j == i || chain.len() > deps.len() + 1 {
+                            return Err(self.invalid(
+                                cw.clone(),
+                                format!("coupled coordinates form a cycle: {}", chain.join(" → ")),
+                            ));
+                        }
+                        at = j;
+                    }
+                }
+            };
+            fig.names
+                .dependents
+                .insert(c.name.clone(), fig.dependents.len());
+            fig.dependents.push(DependentCoordinate {
+                name: c.name.clone(),
+                quantity: c.quantity,
+                independent,
+                law,
+                range: *range,
+                joint: *joint,
+            });
+        }
+        Ok(())
+    }
+
     fn expect_quantity(
         &self,
         fig: &Figure,
@@ -1445,7 +1601,7 @@ impl Builder<'_> {
         for (i, s) in h.steps.iter().enumerate() {
             let sel = format!("{el} › step {}", i + 1);
             let axis = self.axis(s.axis, &sel)?;
-            let point = self.vec(s.point, &sel, "point")? * len;
+            let point = self.position(s.point, &sel, "point")?;
             let angle = s.angle * ang;
             let slide = s.slide * len;
             let pitch = if angle.abs() > 0.0 {

@@ -1,11 +1,13 @@
 //! The files `anatomik solve` writes for one trial, each written atomically:
 //!
-//! - `<stem>.mot`: OpenSim Storage, primary coordinates (degrees; metres for translations);
+//! - `<stem>.mot`: OpenSim Storage, primary coordinates then coupled ones (degrees; metres
+//!   for translations);
 //!   unsolved frames are omitted (OpenSim cannot read NaN) and listed in the residuals file;
 //! - `<stem>.csv`: time, primary and secondary values (degrees / metres); empty where unsolved
 //!   or not observed;
 //! - `<stem>_residuals.csv`: per frame: status, RMS, max, worst marker, then each marker's error
-//!   (mm), empty where missing;
+//!   (mm), empty where missing; with 2D keypoints also the frame's reprojection RMS and max and
+//!   each `camera/keypoint` reprojection error (px);
 //! - `<stem>_summary.json`: [`TrialSummary`].
 
 use std::path::{Path, PathBuf};
@@ -56,6 +58,30 @@ pub fn write_trial_outputs(
     sol: &TrialSolution,
     summary: &TrialSummary,
 ) -> std::io::Result<TrialOutputs> {
+    write_trial_outputs_with(dir, stem, sol, summary, &TrialOutputOptions::default())
+}
+
+/// Options of [`write_trial_outputs_with`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TrialOutputOptions {
+    /// Also write the secondary motions (coupled motions, joint readouts such as the knee's
+    /// axial rotation) as columns of the `.mot`, after the primary coordinates (`anatomik
+    /// retarget` does: animators read the combined motions from it). OpenSim ignores columns
+    /// that are no coordinate of its model.
+    pub secondary_in_mot: bool,
+}
+
+/// [`write_trial_outputs`] with options.
+///
+/// # Errors
+/// I/O errors, with the path in the message.
+pub fn write_trial_outputs_with(
+    dir: &Path,
+    stem: &str,
+    sol: &TrialSolution,
+    summary: &TrialSummary,
+    options: &TrialOutputOptions,
+) -> std::io::Result<TrialOutputs> {
     std::fs::create_dir_all(dir)?;
     let out = TrialOutputs {
         mot: dir.join(format!("{stem}.mot")),
@@ -67,16 +93,39 @@ pub fn write_trial_outputs(
         std::io::Error::new(e.kind(), format!("{}: {e}", p.display()))
     };
 
-    // .mot: primary coordinates of solved frames.
+    // .mot: primary coordinates of solved frames, then the coupled coordinates (OpenSim's IK
+    // writes every coordinate of the model); with `secondary_in_mot`, every secondary motion.
     let time: Vec<Real> = sol.frames.iter().map(|f| f.time).collect();
-    let data: Vec<Real> = sol.q.iter().flatten().copied().collect();
-    let table = MotionTable::new(sol.coordinates.clone(), time.clone(), data)
-        .map_err(std::io::Error::other)?;
+    let extra: Vec<usize> = if options.secondary_in_mot {
+        (0..sol.secondary_names.len()).collect()
+    } else {
+        sol.coupled.clone()
+    };
+    let data: Vec<Real> = sol
+        .q
+        .iter()
+        .zip(&sol.secondary)
+        .flat_map(|(q, s)| {
+            q.iter().copied().chain(
+                extra
+                    .iter()
+                    .map(|&k| s.get(k).copied().unwrap_or(Real::NAN)),
+            )
+        })
+        .collect();
+    let names: Vec<String> = sol
+        .coordinates
+        .iter()
+        .chain(extra.iter().map(|&k| &sol.secondary_names[k]))
+        .cloned()
+        .collect();
     let rotational: Vec<bool> = sol
         .quantities
         .iter()
+        .chain(extra.iter().map(|&k| &sol.secondary_quantities[k]))
         .map(|q| *q == Quantity::Angle)
         .collect();
+    let table = MotionTable::new(names, time.clone(), data).map_err(std::io::Error::other)?;
     write_atomic(&out.mot, |w| {
         write_mot_to(w, stem, &table, &rotational, &MotWriteOptions::default())
             .map(|_| ())
@@ -130,7 +179,18 @@ pub fn write_trial_outputs(
     .iter()
     .map(|s| s.to_string())
     .collect();
-    header.extend(sol.labels.iter().map(|l| format!("{l} (mm)")));
+    let has_2d = !sol.cameras.is_empty();
+    if has_2d {
+        header.extend(["rms (px)".to_string(), "max (px)".to_string()]);
+    }
+    let pixel = |k: usize| sol.camera_of.get(k).is_some_and(Option::is_some);
+    header.extend(sol.labels.iter().enumerate().map(|(k, l)| {
+        if pixel(k) {
+            format!("{l} (px)")
+        } else {
+            format!("{l} (mm)")
+        }
+    }));
     let rows = sol.frames.iter().zip(&sol.errors).map(|(f, e)| {
         let status = match f.status {
             FrameStatus::Solved => "solved",
@@ -149,7 +209,14 @@ pub fn write_trial_outputs(
             Cell::Number(f.iterations as Real),
             Cell::Text(if f.cold_start { "yes" } else { "no" }.into()),
         ];
-        r.extend(e.iter().map(|v| Cell::Number(v * 1e3)));
+        if has_2d {
+            r.extend([Cell::Number(f.rms_px), Cell::Number(f.max_px)]);
+        }
+        r.extend(
+            e.iter()
+                .enumerate()
+                .map(|(k, v)| Cell::Number(if pixel(k) { *v } else { v * 1e3 })),
+        );
         r
     });
     write_atomic(&out.residuals, |w| write_csv(w, &header, rows))

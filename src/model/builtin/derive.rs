@@ -142,6 +142,7 @@ pub(super) fn coord(
         default: (default != 0.0).then_some(default),
         locked: false,
         clamped: true,
+        coupled: None,
     }
 }
 
