@@ -12,6 +12,8 @@
 //! - [`Workspace`]: every buffer, allocated once; a solve allocates nothing.
 //! - [`Report`] with a [`Termination`] reason.
 //! - [`numdiff`]: finite-difference Jacobians and [`numdiff::check_jacobian`].
+//! - [`arrow`]: the same solver for block-arrow problems (many parameter blocks plus one shared
+//!   block, as in bundle adjustment), the blocks eliminated by a Schur complement.
 //! - `argmin` (feature `argmin`): the solver as an argmin `Solver`.
 //!
 //! The algorithm, with formulas, is in `docs/solver.md`.
@@ -57,6 +59,7 @@
 //! # Ok::<(), anatomik_solvers::ConfigError>(())
 //! ```
 
+pub mod arrow;
 mod bounds;
 mod config;
 mod linalg;

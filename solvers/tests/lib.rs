@@ -9,6 +9,7 @@ mod problems;
 mod api;
 #[cfg(feature = "argmin")]
 mod argmin;
+mod arrow;
 mod bounded;
 mod mgh;
 mod oracle;
