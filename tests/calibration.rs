@@ -612,3 +612,114 @@ fn calib_functional_hip_centres_recover_a_displaced_hip() {
         );
     }
 }
+
+/// Issue 11: `Figure::rescale_from` (the in-place scaling a calibration runs at every
+/// evaluation) gives exactly the figure built from `scale_model`'s scaled model file, with the
+/// joint-origin corrections applied in the file before scaling. Checked by forward kinematics
+/// (every link pose and marker) at random configurations, on the built-in models and on
+/// imported OpenSim and biorbd models (coupled spline translations, rotation points).
+#[test]
+fn issue_0011_rescaled_figure_equals_the_rebuilt_scaled_file() {
+    let mut files: Vec<(String, ModelFile)> = ["anatomical", "hinge"]
+        .iter()
+        .map(|n| (n.to_string(), builtin(n)))
+        .collect();
+    if let Some(p) = crate::common::data("opensim_gait2354/gait2354_simbody.osim") {
+        files.push((
+            "gait2354".into(),
+            anatomik::io::osim::read_osim(&p).unwrap().0,
+        ));
+    }
+    if let Some(p) = crate::common::data("biorbd/walker_fixed_nomesh.bioMod") {
+        let (f, _) =
+            anatomik::io::biomod::read_biomod(&p, &anatomik::io::biomod::BiomodOptions::default())
+                .unwrap();
+        files.push(("walker".into(), f));
+    }
+    for (name, file) in &files {
+        let (generic, _) = file.build(name).unwrap();
+        let nl = generic.links().len();
+        let scales: Vec<Real> = (0..nl)
+            .map(|i| 0.85 + 0.3 * ((i * 7 % 11) as Real) / 10.0)
+            .collect();
+        // Shift the joints whose parent is a root link (the hips of the gait models).
+        let shifts: Vec<Vec3> = (0..nl)
+            .map(|i| match generic.links()[i].parent {
+                Some(p) if generic.links()[p.index()].parent.is_none() => {
+                    Vec3::new(0.01, -0.02 + 0.001 * i as Real, 0.005)
+                }
+                _ => Vec3::zeros(),
+            })
+            .collect();
+        let mut fig = generic.clone();
+        fig.rescale_from(&generic, &scales, &shifts).unwrap();
+        // The same in the file: shift, then scale.
+        let unit = match file.units.length {
+            anatomik::model::FileLength::Metres => 1.0,
+            anatomik::model::FileLength::Millimetres => 1e-3,
+        };
+        let mut shifted = file.clone();
+        for (i, l) in generic.links().iter().enumerate() {
+            if shifts[i].norm() > 0.0 {
+                let section = shifted.links.iter_mut().find(|s| s.name == l.name).unwrap();
+                let t = section.joint.frame.translation.get_or_insert([0.0; 3]);
+                for a in 0..3 {
+                    t[a] += shifts[i][a] / unit;
+                }
+            }
+        }
+        let by_name: HashMap<String, Real> = generic
+            .links()
+            .iter()
+            .zip(&scales)
+            .map(|(l, s)| (l.name.clone(), *s))
+            .collect();
+        let (rebuilt, _) = scale_model(&shifted, &by_name).build(name).unwrap();
+        let (mut d1, mut d2) = (fig.data(), rebuilt.data());
+        let mut worst = 0.0f64;
+        for trial in 0..5 {
+            let q: Vec<Real> = fig
+                .coordinates()
+                .iter()
+                .enumerate()
+                .map(|(c, co)| {
+                    let v = co.default + 0.3 * ((c * 13 + trial * 5) as Real).sin();
+                    if co.range.0.is_finite() && co.range.1.is_finite() {
+                        v.clamp(co.range.0, co.range.1)
+                    } else {
+                        v
+                    }
+                })
+                .collect();
+            forward_kinematics(&fig, &mut d1, &q);
+            forward_kinematics(&rebuilt, &mut d2, &q);
+            for l in 0..nl {
+                let id = anatomik::model::LinkId(l as u32);
+                let (a, b) = (d1.world_from_link(id), d2.world_from_link(id));
+                worst = worst.max((a.translation.vector - b.translation.vector).norm());
+                worst = worst.max(a.rotation.angle_to(&b.rotation));
+            }
+            for (a, b) in d1.markers().iter().zip(d2.markers()) {
+                worst = worst.max((a - b).norm());
+            }
+        }
+        eprintln!("{name}: rescaled vs rebuilt, worst difference {worst:.2e}");
+        assert!(worst < 1e-12, "{name}: {worst}");
+        // A figure of another structure is refused and left as it was.
+        let other = anatomik::model::Figure::builtin(if name == "hinge" {
+            "anatomical"
+        } else {
+            "hinge"
+        })
+        .unwrap();
+        let mut copy = other.clone();
+        if copy.motions().len() != generic.motions().len() || copy.links().len() != nl {
+            assert!(copy.rescale_from(&generic, &scales, &[]).is_err());
+        }
+        assert!(fig.rescale_from(&generic, &scales[..nl - 1], &[]).is_err());
+        let mut bad = scales.clone();
+        bad[0] = -1.0;
+        assert!(fig.rescale_from(&generic, &bad, &[]).is_err());
+        let _ = &mut copy;
+    }
+}

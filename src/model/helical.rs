@@ -199,6 +199,30 @@ impl HelicalTable {
         &self.poses[0]
     }
 
+    /// Sets this table to `base` with every length multiplied by `s` (step points, slides and
+    /// pitches, the base translation and so every knot pose's translation, and the twists'
+    /// linear parts), in place and without allocating. Every translation of the table is
+    /// linear in its lengths, so the scaled table is the table of the scaled steps.
+    /// `self` must be a copy of `base`; returns `false`, leaving it unchanged, when the step
+    /// counts differ.
+    pub fn scale_lengths_from(&mut self, base: &HelicalTable, s: Real) -> bool {
+        if self.steps.len() != base.steps.len() {
+            return false;
+        }
+        for (dst, src) in self.steps.iter_mut().zip(&base.steps) {
+            dst.screw.point = src.screw.point * s;
+            dst.screw.pitch = src.screw.pitch * s;
+            dst.slide = src.slide * s;
+        }
+        for (dst, src) in self.poses.iter_mut().zip(&base.poses) {
+            dst.translation.vector = src.translation.vector * s;
+        }
+        for (dst, src) in self.twists.iter_mut().zip(&base.twists) {
+            dst.linear = src.linear * s;
+        }
+        true
+    }
+
     /// The step index active at `theta`: `k` such that `θ_k ≤ θ < θ_{k+1}`, clamped to the table
     /// (the first step continues below `θ_0`, the last above `θ_n`).
     #[inline]

@@ -64,6 +64,68 @@ impl CouplingLaw {
     }
 }
 
+impl CouplingLaw {
+    /// Whether `other` is the same kind of law with as many coefficients (what
+    /// [`scale_output_from`](Self::scale_output_from) needs).
+    pub(crate) fn same_shape(&self, other: &CouplingLaw) -> bool {
+        match (self, other) {
+            (CouplingLaw::Linear { .. }, CouplingLaw::Linear { .. })
+            | (CouplingLaw::Constant(_), CouplingLaw::Constant(_)) => true,
+            (CouplingLaw::Polynomial(a), CouplingLaw::Polynomial(b)) => a.len() == b.len(),
+            (CouplingLaw::Spline(a), CouplingLaw::Spline(b)) => a.x.len() == b.x.len(),
+            _ => false,
+        }
+    }
+
+    /// Sets this law to `base` with its output multiplied by `s` (`g(q) = s · f(q)`), in place
+    /// and without allocating; `self` must be a copy of `base` (the same variant and size).
+    /// Returns `false`, leaving `self` unchanged, when it is not.
+    ///
+    /// ```
+    /// use anatomik::model::CouplingLaw;
+    /// let base = CouplingLaw::Polynomial(vec![0.01, 0.002]);
+    /// let mut law = base.clone();
+    /// assert!(law.scale_output_from(&base, 1.5));
+    /// assert!((law.eval(2.0).0 - 1.5 * base.eval(2.0).0).abs() < 1e-15);
+    /// ```
+    pub fn scale_output_from(&mut self, base: &CouplingLaw, s: Real) -> bool {
+        match (self, base) {
+            (
+                CouplingLaw::Linear { slope, intercept },
+                CouplingLaw::Linear {
+                    slope: b0,
+                    intercept: b1,
+                },
+            ) => {
+                *slope = b0 * s;
+                *intercept = b1 * s;
+            }
+            (CouplingLaw::Polynomial(c), CouplingLaw::Polynomial(b)) if c.len() == b.len() => {
+                for (ci, bi) in c.iter_mut().zip(b) {
+                    *ci = bi * s;
+                }
+            }
+            (CouplingLaw::Spline(c), CouplingLaw::Spline(b)) if c.x.len() == b.x.len() => {
+                // Every coefficient of a cubic through scaled values scales (the systems that
+                // give them are linear in y, and the knots do not change).
+                for (dst, src) in [
+                    (&mut c.y, &b.y),
+                    (&mut c.b, &b.b),
+                    (&mut c.c, &b.c),
+                    (&mut c.d, &b.d),
+                ] {
+                    for (v, w) in dst.iter_mut().zip(src) {
+                        *v = w * s;
+                    }
+                }
+            }
+            (CouplingLaw::Constant(c), CouplingLaw::Constant(b)) => *c = b * s,
+            _ => return false,
+        }
+        true
+    }
+}
+
 /// Which end conditions a [`CubicSpline`] was built with.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SplineKind {

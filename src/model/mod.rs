@@ -19,6 +19,7 @@ mod file;
 pub(crate) use file::toml_error_message;
 mod helical;
 mod law;
+mod scaling;
 pub mod walker;
 
 pub use builtin::{BUILTIN_MODELS, builtin_source};
@@ -33,3 +34,4 @@ pub use file::{
 };
 pub use helical::{HelicalError, HelicalStep, HelicalTable};
 pub use law::{CouplingLaw, CubicSpline, SplineError, SplineKind};
+pub use scaling::ScaleError;
