@@ -9,6 +9,7 @@ use anatomik::io::{LengthUnit, MarkerTrajectories, PointKind, UnitSource, UpAxis
 use anatomik::kinematics::forward_kinematics;
 use anatomik::math::{Iso3, Real, Vec3};
 use anatomik::model::{ModelFile, builtin_source};
+use anatomik_solvers::arrow::DenseArrow;
 use anatomik_solvers::numdiff::check_jacobian;
 
 /// The origin of the joint carrying `link`, in its parent (file units).
@@ -163,7 +164,7 @@ fn calib_jacobian_matches_finite_differences() {
         for k in 0..n {
             x[k] += 0.01 * ((k as Real) * 0.37).sin();
         }
-        let check = check_jacobian(&mut setup.problem, &x, 1e-6);
+        let check = check_jacobian(&mut DenseArrow::new(&mut setup.problem), &x, 1e-6);
         eprintln!(
             "{name}: max abs {:.2e} at {:?}, max rel {:.2e}",
             check.max_abs_error, check.max_abs_at, check.max_rel_error

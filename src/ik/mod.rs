@@ -17,8 +17,9 @@ pub mod synthetic;
 mod trial;
 
 pub use calibration::{
-    Calibration, CalibrationError, CalibrationOptions, CalibrationReport, FunctionalTrial,
-    MarkerFit, SegmentScale, average_frames, calibrate, calibrate_functional, scale_model,
+    Calibration, CalibrationError, CalibrationOptions, CalibrationReport, CalibrationSource,
+    FunctionalTrial, JointCentreFit, MarkerFit, MotionOptions, SegmentScale, average_frames,
+    calibrate, calibrate_functional, calibrate_motion, scale_model,
 };
 pub use functional::{FunctionalCentre, functional_joint_centre};
 pub use lab::{LabDecidedBy, LabRotation, LabToWorld, lab_to_world};

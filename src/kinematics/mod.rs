@@ -251,3 +251,30 @@ pub fn marker_dofs<'a>(
     fig.support(link)
         .map(move |d| (fig.dofs[d].coordinate, data.dof_twist[d].velocity_at(&x)))
 }
+
+/// The non-zero Jacobian contributions of a point `x` (world) fixed on `link`: as
+/// [`marker_dofs`], for a point that is not one of the figure's markers (a marker whose offset
+/// a calibration is still moving). Requires a prior [`forward_kinematics`].
+///
+/// ```
+/// use anatomik::model::Figure;
+/// use anatomik::kinematics::{forward_kinematics, marker_dofs, point_dofs};
+/// let fig = Figure::builtin("hinge").unwrap();
+/// let mut data = fig.data();
+/// forward_kinematics(&fig, &mut data, fig.default_q().as_slice());
+/// let m = fig.marker_id("RKNE").unwrap();
+/// let link = fig.markers()[m.index()].link;
+/// let a: Vec<_> = marker_dofs(&fig, &data, m).collect();
+/// let b: Vec<_> = point_dofs(&fig, &data, link, data.marker(m)).collect();
+/// assert_eq!(a, b);
+/// ```
+#[inline]
+pub fn point_dofs<'a>(
+    fig: &'a Figure,
+    data: &'a FigureData,
+    link: LinkId,
+    x: Vec3,
+) -> impl Iterator<Item = (crate::model::CoordId, Vec3)> + 'a {
+    fig.support(link)
+        .map(move |d| (fig.dofs[d].coordinate, data.dof_twist[d].velocity_at(&x)))
+}
