@@ -472,14 +472,15 @@ fn calib_plug_in_gait_static_and_motion_pair() {
     assert_eq!(solved, n);
     // The static and the motion trial come from different sessions (the tibial wands differ by
     // 14 cm), so calibration helps less than on matched data; it must still help. Measured: static
-    // 8.03 mm, motion 48.62 mm (uncalibrated 56.86 mm); each within 5 %.
+    // 7.81 mm, motion 48.47 mm (uncalibrated 56.86 mm); each within 5 %. (With the 5 cm offset
+    // bound before issue #11: 8.03 and 48.62 mm.)
     assert!(ours < uncal, "{ours} vs {uncal}");
     assert!(
-        (cal.report.rms_mm - 8.03).abs() <= 0.05 * 8.03,
+        (cal.report.rms_mm - 7.81).abs() <= 0.05 * 7.81,
         "{}",
         cal.report.rms_mm
     );
-    assert!((ours - 48.62).abs() <= 0.05 * 48.62, "{ours}");
+    assert!((ours - 48.47).abs() <= 0.05 * 48.47, "{ours}");
 }
 
 #[test]
@@ -488,7 +489,10 @@ fn calib_plug_in_gait_trials_from_their_own_static_frame() {
     let file = builtin("anatomical");
     let set = MarkerSet::plug_in_gait();
     // Measured mean RMS over frames 0..150 (mm), calibrated on the trial's own frame 0; each
-    // must stay within 5 % of it (and below the uncalibrated fit).
+    // must stay within 5 % of it (and below the uncalibrated fit). These are the "calibrated
+    // on frame 0" column of issue #11's table, which the motion calibration must beat; they
+    // were measured with the 5 cm offset bound of that time (the default is now 15 cm), which
+    // this test keeps.
     for (name, measured_mm) in [
         ("btk_PiG_Motion3_FF.c3d", 26.15),
         ("c3dorg_s00_Vicon_pyCGM2_CGM24_Walking01.c3d", 9.87),
@@ -516,7 +520,10 @@ fn calib_plug_in_gait_trials_from_their_own_static_frame() {
             &set,
             &traj.up_axis.world_from_lab(),
             frame..frame + 1,
-            &CalibrationOptions::default(),
+            &CalibrationOptions {
+                offset_bound: 0.05,
+                ..CalibrationOptions::default()
+            },
         )
         .unwrap();
         let (fig, _) = cal.model.build(name).unwrap();

@@ -4,6 +4,7 @@ mod common;
 
 mod batch;
 mod calibration;
+mod calibration_motion;
 mod cli;
 mod compare;
 mod golden_opensim;

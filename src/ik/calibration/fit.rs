@@ -223,8 +223,15 @@ pub(crate) fn setup(
     let start_fig = generic
         .scaled(&scale0, &[])
         .map_err(|e| CalibrationError::Options(e.to_string()))?;
+    // One frame (a static average) is solved cold and retried from every start; the frames
+    // of a motion are far apart in pose, so each starts warm from the last and is retried
+    // cold only when the warm start fits badly (the trial solver's rule).
     let ik = IkOptions {
-        retry_rms: 0.0,
+        retry_rms: if k_all == 1 {
+            0.0
+        } else {
+            IkOptions::default().retry_rms
+        },
         deadline: options.deadline,
         ..IkOptions::default()
     };
@@ -282,8 +289,9 @@ pub(crate) fn setup(
         scale_param[l] = Some(p);
     }
     let n_scales = param_scale0.len();
-    // Joint-origin corrections: the joints whose parent is a root link, when asked for and
-    // some observed marker lies below them.
+    // Joint-origin corrections (functional joint centres): the joints whose parent is a root
+    // link, when asked for, some observed marker lies below them, and the frames are a motion
+    // (a static pose does not determine a joint centre).
     let mut observed_below = vec![false; link_names.len()];
     for p in &present {
         let mut l = Some(generic.markers()[p.marker.index()].link);
@@ -294,7 +302,7 @@ pub(crate) fn setup(
     }
     let mut shift_param = vec![None; link_names.len()];
     let mut n_shifts = 0;
-    if options.joint_centres {
+    if options.joint_centres && frames.source == CalibrationSource::Motion {
         for (l, link) in generic.links().iter().enumerate() {
             let Some(parent) = link.parent else { continue };
             if generic.links()[parent.index()].parent.is_none() && observed_below[l] {

@@ -7,7 +7,9 @@
 //! both hold. Farthest-point sampling then picks the candidate with the most markers (the
 //! earliest such), and repeatedly the candidate farthest from all picked ones, so that the
 //! picks cover the poses the trial holds (a gait cycle's extremes before its middle) rather
-//! than its time.
+//! than its time. The distance is trimmed (the quarter of the markers that differ most is left
+//! out), so that a label swap or a glitch of a few markers does not by itself make its frames
+//! look like new poses, which farthest-point sampling would prefer.
 
 use std::ops::Range;
 

@@ -100,8 +100,9 @@ pub struct CalibrationOptions {
     /// Weight `β` of the prior pulling each free marker toward its anatomical offset
     /// (dimensionless: `β = 0.1` makes a 1 cm correction cost like a 1 mm marker error).
     pub offset_prior: Real,
-    /// Estimate corrections of the origins of the joints whose parent is a root link (the
-    /// hips of the gait models): functional joint centres, where the motion determines them.
+    /// In a motion calibration, estimate corrections of the origins of the joints whose parent
+    /// is a root link (the hips of the gait models): functional joint centres, where the motion
+    /// determines them (the prior `γ` holds them elsewhere). A static calibration does not.
     pub joint_centres: bool,
     /// Weight `γ` of the prior pulling each joint-origin correction toward zero
     /// (dimensionless, as `β`).
@@ -148,10 +149,10 @@ impl Default for CalibrationOptions {
                 ..LmConfig::default()
             },
             scale_bounds: (0.7, 1.4),
-            offset_bound: 0.05,
+            offset_bound: 0.15,
             scale_prior: 0.01,
             offset_prior: 0.1,
-            joint_centres: false,
+            joint_centres: true,
             centre_prior: 0.1,
             centre_bound: 0.03,
             priors_per_frame: true,
