@@ -66,6 +66,10 @@ pub struct BatchArgs {
     /// batch goes on. A time-out is not reused: the next run retries the trial.
     #[arg(long, value_name = "SECONDS", value_parser = parse_timeout, allow_hyphen_values = true)]
     trial_timeout: Option<f64>,
+    /// How each trial's model is fitted to the subject: `auto` calibrates it on the folder's
+    /// static trial when there is one, else on the trial's own motion; `none` solves it as it is.
+    #[arg(long, value_enum, default_value = "auto")]
+    calibrate: super::subject::CalibrateArg,
 }
 
 /// `--trial-timeout`: a positive, finite number of seconds that fits a `Duration`.
@@ -118,6 +122,8 @@ struct CompareCols {
     difference_mm: Option<f64>,
     ci_low_mm: Option<f64>,
     ci_high_mm: Option<f64>,
+    /// The fit's quality verdict (`good`, `poor`).
+    quality: Option<String>,
 }
 
 /// One row of `summary.json` / `summary.csv`.
@@ -135,6 +141,12 @@ struct Row {
     mean_rms_mm: Option<f64>,
     max_rms_mm: Option<f64>,
     seconds: Option<f64>,
+    /// How the model was fitted to the subject: `motion`, `static` or `none`.
+    calibration: Option<String>,
+    /// The fit's quality verdict (`good`, `poor`; the baseline's with `--compare`).
+    quality: Option<String>,
+    /// Why it is poor: the reasons' kinds (`mean_rms`, `marker_rms`, `label_swap`, …).
+    quality_reasons: Vec<String>,
     #[serde(skip_serializing_if = "Option::is_none")]
     compare: Option<Vec<CompareCols>>,
     #[serde(skip)]
@@ -155,6 +167,9 @@ impl Row {
             mean_rms_mm: None,
             max_rms_mm: None,
             seconds: None,
+            calibration: None,
+            quality: None,
+            quality_reasons: Vec::new(),
             compare: None,
             comparison: None,
         }
@@ -175,6 +190,16 @@ impl Row {
             mean_rms_mm: v["mean_rms_mm"].as_f64(),
             max_rms_mm: v["max_rms_mm"].as_f64(),
             seconds: v["seconds"].as_f64(),
+            calibration: v["calibration"]["source"].as_str().map(str::to_string),
+            quality: v["quality"]["verdict"].as_str().map(str::to_string),
+            quality_reasons: v["quality"]["reasons"]
+                .as_array()
+                .map(|a| {
+                    a.iter()
+                        .filter_map(|r| r["kind"].as_str().map(str::to_string))
+                        .collect()
+                })
+                .unwrap_or_default(),
             compare: None,
             comparison: None,
         }
@@ -195,6 +220,7 @@ impl Row {
                 difference_mm: d.map(|d| d.mean),
                 ci_low_mm: d.map(|d| d.ci_low),
                 ci_high_mm: d.map(|d| d.ci_high),
+                quality: m.quality.as_ref().map(|q| q.verdict.name().to_string()),
             });
         }
         Row {
@@ -215,6 +241,23 @@ impl Row {
             mean_rms_mm: base.and_then(|m| m.mean_rms_mm),
             max_rms_mm: base.and_then(|m| m.max_rms_mm),
             seconds: Some(c.models.iter().map(|m| m.seconds).sum()),
+            calibration: base.and_then(|m| m.calibration.as_deref()).map(|l| {
+                if l.starts_with("not calibrated") {
+                    "none"
+                } else if l.contains("the motion trial") {
+                    "motion"
+                } else {
+                    "static"
+                }
+                .to_string()
+            }),
+            quality: base
+                .and_then(|m| m.quality.as_ref())
+                .map(|q| q.verdict.name().to_string()),
+            quality_reasons: base
+                .and_then(|m| m.quality.as_ref())
+                .map(|q| q.reasons.iter().map(|r| r.kind.clone()).collect())
+                .unwrap_or_default(),
             compare: Some(cols),
             comparison: Some(c),
         }
@@ -328,10 +371,11 @@ fn plan_jobs(args: &BatchArgs) -> Result<Vec<Job>> {
         inputs.extend(s.files.iter().cloned());
         inputs.extend(static_trial.iter().cloned());
         let hash = settings_hash(&format!(
-            "anatomik {}\nreject_truncated\nmodel={model}\nmarkerset={markerset}\nstatic={static_trial:?}\nweights={:?}\ncompare={:?}",
+            "anatomik {}\nreject_truncated\nmodel={model}\nmarkerset={markerset}\nstatic={static_trial:?}\nweights={:?}\ncompare={:?}\ncalibrate={} (issue 11)",
             env!("CARGO_PKG_VERSION"),
             s.weights,
-            args.compare
+            args.compare,
+            args.calibrate.name()
         ));
         jobs.push(Job {
             trial: trial.clone(),
@@ -341,6 +385,7 @@ fn plan_jobs(args: &BatchArgs) -> Result<Vec<Job>> {
                 markerset,
                 weights: s.weights.clone(),
                 static_trial,
+                calibrate: args.calibrate,
                 reject_truncated: true,
                 ..TrialPlan::default()
             },
@@ -398,7 +443,13 @@ fn validate_models(jobs: &[Job], args: &BatchArgs) -> Result<()> {
 fn solve_job(job: &Job, plan: &TrialPlan, compare: &[String]) -> Result<Row> {
     if compare.is_empty() {
         let read = read_plan_trial(plan)?;
-        let mut s = solve_with(&job.model, plan, &read, &mut |_| {})?;
+        let mut s = solve_with(
+            &job.model,
+            plan,
+            &read,
+            Some((&job.out_dir, &job.stem)),
+            &mut |_| {},
+        )?;
         s.summary.settings_hash = Some(job.hash.clone());
         let out = write_trial_outputs(&job.out_dir, &job.stem, &s.solution, &s.summary)
             .with_context(|| format!("writing outputs of {}", job.trial.display()))?;
@@ -511,8 +562,13 @@ fn line(row: &Row) -> String {
             } else {
                 format!(" in {:.2} s", row.seconds.unwrap_or(0.0))
             };
+            let quality = match (row.quality.as_deref(), row.quality_reasons.is_empty()) {
+                (Some(q), true) => format!(", quality {q}"),
+                (Some(q), false) => format!(", quality {q} ({})", row.quality_reasons.join(", ")),
+                (None, _) => String::new(),
+            };
             format!(
-                "{tag} {}: {} frames, {:.0} % solved, mean RMS {rms}{extra}",
+                "{tag} {}: {} frames, {:.0} % solved, mean RMS {rms}{quality}{extra}",
                 row.path,
                 row.frames.unwrap_or(0),
                 row.solved_pct.unwrap_or(0.0)
@@ -581,6 +637,9 @@ fn write_summaries(args: &BatchArgs, rows: &[Row]) -> Result<()> {
         "mean_rms_mm",
         "max_rms_mm",
         "seconds",
+        "calibration",
+        "quality",
+        "quality_reasons",
     ]
     .iter()
     .map(|s| s.to_string())
@@ -612,6 +671,9 @@ fn write_summaries(args: &BatchArgs, rows: &[Row]) -> Result<()> {
             num(r.mean_rms_mm),
             num(r.max_rms_mm),
             num(r.seconds),
+            Cell::Text(r.calibration.clone().unwrap_or_default()),
+            Cell::Text(r.quality.clone().unwrap_or_default()),
+            Cell::Text(r.quality_reasons.join(" ")),
         ];
         for i in 0..models.len() {
             let col = r.compare.as_ref().and_then(|cs| cs.get(i));

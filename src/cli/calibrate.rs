@@ -6,9 +6,10 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::Args;
 
-use anatomik::ik::calibration::middle_window;
+use anatomik::ik::calibration::{STATIC_MOVEMENT_LIMIT, middle_window, static_check};
 use anatomik::ik::{
-    Calibration, CalibrationOptions, FunctionalTrial, calibrate, calibrate_functional, lab_to_world,
+    Calibration, CalibrationOptions, FunctionalTrial, MarkerSet, calibrate, calibrate_functional,
+    lab_to_world,
 };
 
 use super::model_arg::load_model_file;
@@ -47,6 +48,14 @@ pub struct CalibrateArgs {
     /// The JSON report (default: the output path with extension `.json`).
     #[arg(long)]
     report: Option<PathBuf>,
+    /// Refuse (exit 2), rather than warn, when a marker moves more than
+    /// `--max-marker-movement` during the static window: the trial is not static.
+    #[arg(long)]
+    strict: bool,
+    /// The static check's threshold (mm): the largest distance a marker may move from its
+    /// mean position during the static window (OpenSim's `max_marker_movement`).
+    #[arg(long, value_name = "MM", default_value_t = STATIC_MOVEMENT_LIMIT * 1e3)]
+    max_marker_movement: f64,
     #[command(flatten)]
     lab: LabArgs,
     /// No summary on stdout.
@@ -59,6 +68,10 @@ pub struct CalibrationPlan<'a> {
     pub static_trial: &'a Path,
     pub model: &'a str,
     pub markerset: &'a str,
+    /// The marker set already resolved (with any weight overrides); else `markerset` is loaded.
+    pub set: Option<&'a MarkerSet>,
+    /// Refuse a static window whose markers move (else warn).
+    pub strict: bool,
     pub mass: Option<f64>,
     pub height: Option<f64>,
     pub from: Option<f64>,
@@ -66,62 +79,48 @@ pub struct CalibrationPlan<'a> {
     pub units: Option<UnitsArg>,
     pub up: Option<UpArg>,
     pub functional: Option<&'a Path>,
+    /// The static check's threshold (m).
+    pub max_movement: f64,
 }
 
 /// Runs a calibration and writes the model and the JSON report.
 pub fn run_plan(plan: &CalibrationPlan<'_>, out: &Path, report: &Path) -> Result<Calibration> {
     let (cal, name, source) = calibrate_plan(plan, None)?;
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    write_calibration(&cal, out, report, &name, &source)?;
+    Ok(cal)
+}
+
+/// Writes a calibrated model (TOML with the summary in its header) and its JSON report;
+/// `on` names what it was calibrated on (the static trial, or the motion), `source` the model.
+pub fn write_calibration(
+    cal: &Calibration,
+    out: &Path,
+    report: &Path,
+    on: &str,
+    source: &str,
+) -> Result<()> {
+    for p in [out, report] {
+        if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
     }
     anatomik::io::write_bytes_atomic(out, cal.model_text().as_bytes())
         .with_context(|| format!("writing {}", out.display()))?;
     let json = serde_json::to_string_pretty(&serde_json::json!({
-        "static_trial": name,
+        "calibrated_on": on,
+        "static_trial": (cal.report.source == anatomik::ik::CalibrationSource::Static).then_some(on),
         "model_source": source,
         "output": out.display().to_string(),
         "calibration": cal.report,
     }))?;
     anatomik::io::write_bytes_atomic(report, json.as_bytes())
         .with_context(|| format!("writing {}", report.display()))?;
-    Ok(cal)
-}
-
-/// The model to solve with for `compare` and `batch`: calibrated on the static trial (its
-/// middle second, with the given marker set) when one is given, else as loaded.
-pub fn figure_for(
-    model_arg: &str,
-    model: &super::model_arg::LoadedModel,
-    static_path: Option<&Path>,
-    markerset: &str,
-    deadline: Option<std::time::Instant>,
-) -> Result<anatomik::model::Figure> {
-    let Some(static_trial) = static_path else {
-        return Ok(model.figure.clone());
-    };
-    let plan = CalibrationPlan {
-        static_trial,
-        model: model_arg,
-        markerset,
-        mass: None,
-        height: None,
-        from: None,
-        to: None,
-        units: None,
-        up: None,
-        functional: None,
-    };
-    let (cal, _, source) = calibrate_plan(&plan, deadline)?;
-    let (fig, _) = cal.model.build(&format!(
-        "{source} calibrated on {}",
-        static_trial.display()
-    ))?;
-    Ok(fig)
+    Ok(())
 }
 
 /// Calibrates without writing anything: the calibration, the static trial's name and the
 /// model's source. `deadline`: [`CalibrationOptions::deadline`].
-fn calibrate_plan(
+pub fn calibrate_plan(
     plan: &CalibrationPlan<'_>,
     deadline: Option<std::time::Instant>,
 ) -> Result<(Calibration, String, String)> {
@@ -137,7 +136,14 @@ fn calibrate_plan(
     for w in &tw {
         errln!("warning: {name}: {w}");
     }
-    let set = load_markerset(plan.markerset, &fig, "--markerset")?;
+    let loaded;
+    let set = match plan.set {
+        Some(s) => s,
+        None => {
+            loaded = load_markerset(plan.markerset, &fig, "--markerset")?;
+            &loaded
+        }
+    };
     let frames = if plan.from.is_some() || plan.to.is_some() {
         let mut range_warnings = Vec::new();
         let frames = frame_range(
@@ -167,9 +173,19 @@ fn calibrate_plan(
         );
         options.initial_scale = s;
     }
+    // Is the static window static? The markers the set maps, by label.
+    let labels: Vec<String> = set
+        .resolve(&fig, &traj.labels, plan.markerset)
+        .map(|m| m.pairs.iter().map(|p| p.label.clone()).collect())
+        .unwrap_or_default();
+    let check = static_check(&traj, frames.clone(), &labels, plan.max_movement);
+    if !check.passed() {
+        anyhow::ensure!(!plan.strict, "{name}: {check} (--strict)");
+        errln!("warning: {name}: {check}");
+    }
     let lab = lab_to_world(&fig, traj.up_axis, plan.up.map(Into::into)).world_from_lab();
     let cal = match plan.functional {
-        None => calibrate(&file, &traj, &set, &lab, frames, &options),
+        None => calibrate(&file, &traj, set, &lab, frames, &options),
         Some(path) => {
             let (motion, _) = read_trial(path, plan.units, plan.up)?;
             let motion_lab =
@@ -177,7 +193,7 @@ fn calibrate_plan(
             let cal = calibrate_functional(
                 &file,
                 &traj,
-                &set,
+                set,
                 &lab,
                 frames,
                 FunctionalTrial {
@@ -234,6 +250,9 @@ pub fn run(args: CalibrateArgs) -> Result<ExitCode> {
         units: args.lab.units,
         up: args.lab.up,
         functional: args.functional.as_deref(),
+        set: None,
+        strict: args.strict,
+        max_movement: args.max_marker_movement * 1e-3,
     };
     let report = args
         .report

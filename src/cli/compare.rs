@@ -19,18 +19,19 @@ use anatomik::report::{
     summarize, to_markdown, write_trial_outputs,
 };
 
-use super::calibrate::figure_for;
 use super::model_arg::load_model;
 use super::solve::{TimeRange, frame_range, load_markerset};
+use super::subject::{CalibrateArg, SubjectRequest, fit_subject, judge};
 use super::trial_arg::{LabArgs, UnitsArg, UpArg, read_trial};
 
 #[derive(Args, Debug)]
 pub struct CompareArgs {
     /// The trial: a .c3d or .trc file.
     trial: PathBuf,
-    /// A static trial to calibrate every model on first (its middle second, with `--markerset`).
-    #[arg(long = "static", value_name = "STATIC")]
-    static_trial: Option<PathBuf>,
+    /// How each model is fitted to the subject (each on its own; from the motion, all on the
+    /// same frames).
+    #[command(flatten)]
+    subject: super::subject::SubjectArgs,
     /// Models, comma-separated: built-in names (hinge, anatomical) or model files. The first is
     /// the baseline the others are compared with.
     #[arg(long, value_delimiter = ',', default_value = "hinge,anatomical")]
@@ -65,6 +66,14 @@ pub struct TrialPlan {
     pub weights: BTreeMap<String, f64>,
     /// Static trial for calibration.
     pub static_trial: Option<PathBuf>,
+    /// `--calibrate`: without a static trial, `auto` calibrates each model on the motion.
+    pub calibrate: CalibrateArg,
+    /// Subject mass (kg) and height (m), for the calibrated models.
+    pub mass: Option<f64>,
+    pub height: Option<f64>,
+    /// The frames every model is calibrated on (set by [`compare_trial`], so that the
+    /// comparison is between models fitted to the same frames).
+    pub calibration_frames: Option<Vec<usize>>,
     /// Time range.
     pub from: Option<f64>,
     /// Time range.
@@ -152,30 +161,54 @@ pub fn model_name(arg: &str) -> String {
         .unwrap_or_else(|| arg.into())
 }
 
-/// Solves a read trial with one model.
-pub fn solve_with(
-    model_arg: &str,
-    plan: &TrialPlan,
-    read: &ReadTrial,
-    progress: &mut dyn FnMut(usize),
-) -> Result<Solved> {
-    let m = load_model(model_arg, "--model")?;
-    let figure = figure_for(
-        model_arg,
-        &m,
-        plan.static_trial.as_deref(),
-        &plan.markerset,
-        plan.deadline,
-    )?;
-    let mut set = load_markerset(&plan.markerset, &figure, "--markerset")?;
+/// The plan's marker set for a model, with its weight overrides.
+fn plan_markerset(plan: &TrialPlan, fig: &Figure) -> Result<anatomik::ik::MarkerSet> {
+    let mut set = load_markerset(&plan.markerset, fig, "--markerset")?;
     for (label, _, w) in set.entries.iter_mut() {
         if let Some(v) = plan.weights.get(label.as_str()) {
             *w = *v;
         }
     }
+    Ok(set)
+}
+
+/// Solves a read trial with one model, fitted to the subject first as the plan says; a
+/// calibrated model is written into `out` (folder and stem) when given.
+pub fn solve_with(
+    model_arg: &str,
+    plan: &TrialPlan,
+    read: &ReadTrial,
+    out: Option<(&Path, &str)>,
+    progress: &mut dyn FnMut(usize),
+) -> Result<Solved> {
+    let m = load_model(model_arg, "--model")?;
+    let set = plan_markerset(plan, &m.figure)?;
+    let lab = lab_to_world(&m.figure, read.traj.up_axis, plan.up.map(Into::into));
+    let request = SubjectRequest {
+        mode: plan.calibrate,
+        static_trial: plan.static_trial.clone(),
+        mass: plan.mass,
+        height: plan.height,
+        units: plan.units,
+        up: plan.up,
+        subject_specific: None,
+        frames: plan.calibration_frames.clone(),
+        deadline: plan.deadline,
+    };
+    let subject = fit_subject(
+        &request,
+        model_arg,
+        &m.figure,
+        &plan.markerset,
+        &set,
+        &read.traj,
+        &lab.world_from_lab(),
+        read.frames.clone(),
+        out,
+    )?;
+    let figure = subject.figure;
     let trial = plan.trial.display().to_string();
     let map = set.resolve(&figure, &read.traj.labels, &plan.markerset)?;
-    let lab = lab_to_world(&figure, read.traj.up_axis, plan.up.map(Into::into));
     let solution = solve_trial(
         &figure,
         &read.traj,
@@ -196,6 +229,17 @@ pub fn solve_with(
         .collect();
     notes.extend(read.notes.iter().cloned());
     let mut summary = summarize(&m.source, &trial, &solution, &map, notes);
+    summary.calibration = Some(subject.summary);
+    judge(
+        &mut summary,
+        &figure,
+        &read.traj,
+        &map,
+        &lab.world_from_lab(),
+        &solution,
+        read.frames.clone(),
+        true,
+    );
     summary.lab_frame = Some(lab);
     Ok(Solved {
         name: model_name(model_arg),
@@ -237,6 +281,51 @@ fn gait_markers(s: &Solved, regions: &[Region]) -> Option<(usize, String, Vec<us
     Some((heel.point, heel.label.clone(), pelvis))
 }
 
+/// The frames the first model's motion calibration would pick, for every model (`None` when
+/// they cannot be picked: each model then tries on its own).
+fn shared_calibration_frames(
+    plan: &TrialPlan,
+    model: &str,
+    read: &ReadTrial,
+) -> Option<Vec<usize>> {
+    let (file, _, _) = super::model_arg::load_model_file(model, "--models").ok()?;
+    let (fig, _) = file.build(model).ok()?;
+    let set = plan_markerset(plan, &fig).ok()?;
+    anatomik::ik::calibration::motion_frames(
+        &file,
+        &read.traj,
+        &set,
+        read.frames.clone(),
+        &anatomik::ik::CalibrationOptions::default(),
+    )
+    .ok()
+}
+
+/// How the models of a comparison were fitted to the subject, in words.
+fn calibration_phrase(cals: &[&anatomik::report::CalibrationSummary]) -> String {
+    let sources: Vec<&str> = cals.iter().map(|c| c.source).collect();
+    if sources.iter().all(|s| *s == "motion") {
+        let frames = cals.first().map_or(0, |c| c.frames);
+        let same = cals
+            .windows(2)
+            .all(|w| w[0].frame_indices == w[1].frame_indices);
+        format!(
+            "each calibrated on its own from the motion trial, on {} {frames} frames",
+            if same { "the same" } else { "about" }
+        )
+    } else if sources.iter().all(|s| *s == "static") {
+        "each calibrated on its own on the static trial".into()
+    } else if sources.iter().all(|s| *s == "none") {
+        "each as loaded, without calibration".into()
+    } else {
+        let parts: Vec<String> = cals.iter().map(|c| c.source.to_string()).collect();
+        format!(
+            "calibrated as follows, model by model: {}",
+            parts.join(", ")
+        )
+    }
+}
+
 /// The stem of a trial's outputs.
 pub fn trial_stem(path: &Path) -> String {
     path.file_stem()
@@ -266,9 +355,19 @@ pub fn compare_trial(
     let read = read_plan_trial(plan)?;
     let stem = trial_stem(&plan.trial);
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    // Every model is calibrated on the same frames of the motion: those the first model picks.
+    let mut plan = plan.clone();
+    if plan.static_trial.is_none()
+        && plan.calibrate == CalibrateArg::Auto
+        && plan.calibration_frames.is_none()
+    {
+        plan.calibration_frames = shared_calibration_frames(&plan, &models[0], &read);
+    }
+    let plan = &plan;
     let mut solved = Vec::new();
     for (arg, name) in models.iter().zip(&names) {
-        let mut s = solve_with(arg, plan, &read, progress)?;
+        let sub_stem = format!("{stem}_{name}");
+        let mut s = solve_with(arg, plan, &read, Some((out, &sub_stem)), progress)?;
         s.name = name.clone();
         write_trial_outputs(out, &format!("{stem}_{name}"), &s.solution, &s.summary)?;
         solved.push(s);
@@ -287,11 +386,21 @@ pub fn compare_trial(
             regions: r,
         })
         .collect();
+    let calibrations: Vec<&anatomik::report::CalibrationSummary> = solved
+        .iter()
+        .filter_map(|s| s.summary.calibration.as_ref())
+        .collect();
     let mut c = compare(
         &plan.trial.display().to_string(),
-        plan.static_trial.is_some(),
+        calibrations.iter().any(|k| k.source != "none"),
         &runs,
     );
+    c.calibration = Some(calibration_phrase(&calibrations));
+    for (m, s) in c.models.iter_mut().zip(&solved) {
+        m.calibration = s.summary.calibration.as_ref().map(|k| k.line());
+        m.quality = s.summary.quality.clone();
+    }
+    c.summary = anatomik::report::summary_paragraph(&c);
     c.settings_hash = settings_hash.map(str::to_string);
     if let Some((heel, label, pelvis)) = gait_markers(&solved[0], &regions[0]) {
         let strikes = heel_strikes(
@@ -373,7 +482,11 @@ pub fn run(args: CompareArgs) -> Result<ExitCode> {
         trial: args.trial.clone(),
         markerset: args.markerset.clone(),
         weights: BTreeMap::new(),
-        static_trial: args.static_trial.clone(),
+        static_trial: args.subject.static_trial.clone(),
+        calibrate: args.subject.calibrate,
+        mass: args.subject.mass,
+        height: args.subject.height,
+        calibration_frames: None,
         from: args.from,
         to: args.to,
         units: args.lab.units,
@@ -398,14 +511,17 @@ pub fn run(args: CompareArgs) -> Result<ExitCode> {
         outln!("{}", c.summary);
         for m in &c.models {
             outln!(
-                "  {:<12} mean RMS {:>7} mm  solved {}/{}  {:.2} s",
+                "  {:<12} mean RMS {:>7} mm  solved {}/{}  {:.2} s  quality {}",
                 m.name,
                 m.mean_rms_mm
                     .map(|v| format!("{v:.2}"))
                     .unwrap_or_else(|| "–".into()),
                 m.solved,
                 m.frames,
-                m.seconds
+                m.seconds,
+                m.quality
+                    .as_ref()
+                    .map_or("–".to_string(), |q| q.verdict.name().to_string())
             );
         }
         outln!("wrote {}", args.out.join("report.html").display());

@@ -19,6 +19,7 @@ mod model_cmd;
 mod names;
 mod pose;
 mod solve;
+mod subject;
 mod synth;
 mod trial_arg;
 

@@ -43,17 +43,8 @@ pub struct SolveArgs {
     /// scale S in millimetres (e.g. `cauchy:20` down-weights label swaps and outliers).
     #[arg(long, default_value = "linear", value_name = "LOSS[:MM]")]
     loss: String,
-    /// A static trial (.c3d or .trc): calibrate the model on it first (its middle second, with
-    /// this command's marker set), write `<trial>_subject.toml` and `<trial>_calibration.json`
-    /// to the output folder, and solve with the calibrated model.
-    #[arg(long = "static", value_name = "STATIC")]
-    static_trial: Option<PathBuf>,
-    /// Subject mass (kg), with `--static`.
-    #[arg(long, value_name = "KG", requires = "static_trial")]
-    mass: Option<f64>,
-    /// Subject height (m), with `--static`.
-    #[arg(long, value_name = "M", requires = "static_trial")]
-    height: Option<f64>,
+    #[command(flatten)]
+    subject: super::subject::SubjectArgs,
     /// Output folder (created if needed) [default: with --setup, the folder of its
     /// output_motion_file, whose name is then the outputs' stem; else the current folder].
     #[arg(long)]
@@ -329,45 +320,11 @@ fn resolve_inputs(args: &SolveArgs) -> Result<Inputs> {
 pub fn run(args: SolveArgs) -> Result<ExitCode> {
     let inputs = resolve_inputs(&args)?;
     let stem = inputs.stem.clone();
-    let calibrated;
-    let model_arg = match &args.static_trial {
-        Some(st) => {
-            anyhow::ensure!(
-                args.setup.is_none(),
-                "--static calibrates with --markerset; it cannot be combined with --setup"
-            );
-            std::fs::create_dir_all(&inputs.out)
-                .with_context(|| format!("creating {}", inputs.out.display()))?;
-            let out = inputs.out.join(format!("{stem}_subject.toml"));
-            let report = inputs.out.join(format!("{stem}_calibration.json"));
-            let plan = super::calibrate::CalibrationPlan {
-                static_trial: st,
-                model: &inputs.model,
-                markerset: &args.markerset,
-                mass: args.mass,
-                height: args.height,
-                from: None,
-                to: None,
-                units: args.lab.units,
-                up: args.lab.up,
-                functional: None,
-            };
-            let cal = super::calibrate::run_plan(&plan, &out, &report)?;
-            if !args.quiet {
-                errln!(
-                    "calibrated on {}: static RMS {:.2} mm; wrote {} and {}",
-                    st.display(),
-                    cal.report.rms_mm,
-                    out.display(),
-                    report.display()
-                );
-            }
-            calibrated = out.display().to_string();
-            calibrated.as_str()
-        }
-        None => inputs.model.as_str(),
-    };
-    let m = load_model(model_arg, &inputs.model_flag)?;
+    anyhow::ensure!(
+        args.setup.is_none() || args.subject.static_trial.is_none(),
+        "--static calibrates with --markerset; it cannot be combined with --setup"
+    );
+    let m = load_model(&inputs.model, &inputs.model_flag)?;
     let fig = &m.figure;
     // The setup's plan first: its time range (unless --from/--to override it) says which
     // samples of the trial to read, and the readers read only those.
@@ -430,6 +387,35 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
             args.markerset.clone(),
         ),
     };
+    // The frames first: the motion calibration fits frames of the range solved.
+    let mut range_warnings = Vec::new();
+    let frames =
+        frame_range(&traj.time, range, &mut range_warnings).with_context(|| trial.clone())?;
+    for w in range_warnings {
+        errln!("warning: {trial}: {w}");
+        notes.push(format!("{trial}: {w}"));
+    }
+    let lab = lab_to_world(fig, traj.up_axis, args.lab.up.map(Into::into));
+    let mut request = args.subject.request(args.lab.units, args.lab.up);
+    if inputs.setup.is_some() {
+        request.subject_specific =
+            Some("an OpenSim IK setup's model is subject-specific (scaled by OpenSim)".into());
+    }
+    let subject = super::subject::fit_subject(
+        &request,
+        &inputs.model,
+        fig,
+        &args.markerset,
+        &set,
+        &traj,
+        &lab.world_from_lab(),
+        frames.clone(),
+        Some((&inputs.out, &stem)),
+    )?;
+    if !args.quiet {
+        errln!("note: {}", subject.summary.line());
+    }
+    let fig = &subject.figure;
     let map = set.resolve(fig, &traj.labels, &set_name)?;
     // Model outputs stored as points (angles, powers) are not markers: no note about them.
     let unused: Vec<&str> = map
@@ -451,13 +437,6 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
             unused.join(" ")
         );
     }
-    let mut range_warnings = Vec::new();
-    let frames =
-        frame_range(&traj.time, range, &mut range_warnings).with_context(|| trial.clone())?;
-    for w in range_warnings {
-        errln!("warning: {trial}: {w}");
-        notes.push(format!("{trial}: {w}"));
-    }
     let n = frames.len();
     let bar = (!args.quiet && std::io::stderr().is_terminal() && n >= 500).then(|| {
         let b = indicatif::ProgressBar::new(n as u64);
@@ -471,7 +450,6 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
         b
     });
     let start = frames.start;
-    let lab = lab_to_world(fig, traj.up_axis, args.lab.up.map(Into::into));
     if !args.quiet {
         errln!("note: lab frame: {lab}");
     }
@@ -480,7 +458,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
         &traj,
         &map,
         &lab.world_from_lab(),
-        frames,
+        frames.clone(),
         &options,
         &mut |f| {
             if let Some(b) = &bar {
@@ -497,6 +475,17 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
     }
     let mut summary = summarize(&m.source, &trial, &sol, &map, notes);
     summary.setup = inputs.setup.map(|(_, paths)| paths);
+    summary.calibration = Some(subject.summary.clone());
+    super::subject::judge(
+        &mut summary,
+        fig,
+        &traj,
+        &map,
+        &lab.world_from_lab(),
+        &sol,
+        frames,
+        args.quiet,
+    );
     summary.lab_frame = Some(lab);
     for c in &summary.coordinates_on_bounds {
         errln!("warning: {trial}: {c}");
@@ -516,6 +505,14 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
             "unobserved_coordinates": summary.unobserved_coordinates,
             "coordinates_on_bounds": summary.coordinates_on_bounds,
             "lab_frame": summary.lab_frame,
+            "calibration": summary.calibration.as_ref().map(|c| serde_json::json!({
+                "source": c.source,
+                "frames": c.frames,
+                "rms_mm": c.rms_mm,
+                "model_file": c.model_file,
+                "reason": c.reason,
+            })),
+            "quality": summary.quality,
             "outputs": [out.mot, out.csv, out.residuals, out.summary],
         });
         if let Some(setup) = &summary.setup {

@@ -238,6 +238,12 @@ pub struct ModelResult {
     pub seconds: Real,
     /// Mean solver iterations per solved frame.
     pub iterations_per_frame: Option<Real>,
+    /// How the model was fitted to the subject, in words (set by `anatomik compare`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<String>,
+    /// The fit's quality verdict (set by `anatomik compare`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub quality: Option<super::quality::Quality>,
 }
 
 /// One marker's difference between the baseline and a model.
@@ -297,8 +303,11 @@ pub struct Comparison {
     pub schema: String,
     /// The trial.
     pub trial: String,
-    /// Whether a static calibration was applied.
+    /// Whether the models were calibrated to the subject (from a static trial or the motion).
     pub calibrated: bool,
+    /// How, in words (set by `anatomik compare`; the summary says it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<String>,
     /// Each model's results, in the order given; the first is the baseline.
     pub models: Vec<ModelResult>,
     /// Each later model against the baseline.
@@ -338,6 +347,8 @@ fn model_result(run: &ModelRun) -> ModelResult {
         markers: marker_rms_mm(sol),
         seconds: sol.seconds,
         iterations_per_frame: sol.iterations_per_frame(),
+        calibration: None,
+        quality: None,
     }
 }
 
@@ -474,6 +485,7 @@ pub fn compare(trial: &str, calibrated: bool, runs: &[ModelRun]) -> Comparison {
         schema: "anatomik.compare/1".into(),
         trial: trial.into(),
         calibrated,
+        calibration: None,
         models,
         comparisons,
         summary: String::new(),
@@ -591,10 +603,10 @@ pub(crate) fn and_list(parts: &[String]) -> String {
 /// The one-paragraph summary of a comparison, in plain words.
 pub fn summary_paragraph(c: &Comparison) -> String {
     let mut s = String::new();
-    let cal = if c.calibrated {
-        "calibrated on the static trial"
-    } else {
-        "each as loaded, without a static calibration"
+    let cal = match &c.calibration {
+        Some(words) => words.as_str(),
+        None if c.calibrated => "calibrated on the static trial",
+        None => "each as loaded, without a static calibration",
     };
     let n = c.models.len();
     let fitted = if n == 1 {
@@ -697,6 +709,27 @@ fn stat_cells(d: Option<PairedStat>) -> String {
     }
 }
 
+/// Per model, how it was calibrated and its quality verdict (`compare.md`, `report.html`);
+/// empty when `compare` recorded neither.
+pub fn subject_fit_lines(c: &Comparison) -> Vec<String> {
+    c.models
+        .iter()
+        .filter(|m| m.calibration.is_some() || m.quality.is_some())
+        .map(|m| {
+            format!(
+                "{}: {}; fit quality {}",
+                m.name,
+                m.calibration
+                    .as_deref()
+                    .unwrap_or("calibration not recorded"),
+                m.quality
+                    .as_ref()
+                    .map_or("not judged".to_string(), |q| q.line())
+            )
+        })
+        .collect()
+}
+
 /// `compare.md`: the models table, the per-marker and per-region differences, the summary.
 pub fn to_markdown(c: &Comparison) -> String {
     let mut s = format!("# Model comparison: {}\n\n{}\n\n", c.trial, c.summary);
@@ -714,6 +747,13 @@ pub fn to_markdown(c: &Comparison) -> String {
                 .map(|v| format!("{v:.1}"))
                 .unwrap_or_else(|| "–".into())
         ));
+    }
+    let fits = subject_fit_lines(c);
+    if !fits.is_empty() {
+        s.push_str("\n## Subject calibration and fit quality\n\n");
+        for l in fits {
+            s.push_str(&format!("- {l}\n"));
+        }
     }
     for p in &c.comparisons {
         s.push_str(&format!(

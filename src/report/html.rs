@@ -106,6 +106,14 @@ pub fn compare_html(c: &Comparison, plots: &[(String, String)]) -> String {
         ));
     }
     s.push_str("</table>\n");
+    let fits = super::compare::subject_fit_lines(c);
+    if !fits.is_empty() {
+        s.push_str("<h2>Subject calibration and fit quality</h2>\n<ul>\n");
+        for l in fits {
+            s.push_str(&format!("<li>{}</li>\n", escape_html(&l)));
+        }
+        s.push_str("</ul>\n");
+    }
     for p in &c.comparisons {
         let (b, m) = (escape_html(&p.baseline), escape_html(&p.model));
         s.push_str(&format!(

@@ -6,6 +6,7 @@ pub mod gait;
 mod html;
 mod outputs;
 pub mod plots;
+pub mod quality;
 mod study;
 mod summary;
 
@@ -16,4 +17,4 @@ pub use compare::{
 pub use html::{compare_html, escape_html, figure, page_end, page_start};
 pub use outputs::{TrialOutputs, write_trial_outputs};
 pub use study::{Study, StudyMarker, StudyPair, study, study_html};
-pub use summary::{PathOrigin, SetupPaths, TrialSummary, summarize};
+pub use summary::{CalibrationSummary, PathOrigin, SetupPaths, TrialSummary, summarize};

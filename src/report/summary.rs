@@ -3,9 +3,11 @@
 use serde::Serialize;
 
 use crate::ik::{
-    BOUND_CONTACT_FRACTION, BoundContact, FrameStatus, LabToWorld, MarkerMap, TrialSolution,
+    BOUND_CONTACT_FRACTION, BoundContact, CalibrationReport, CalibrationSource, FrameStatus,
+    LabToWorld, LabelSwap, MarkerMap, TrialSolution,
 };
 use crate::math::Real;
+use crate::report::quality::Quality;
 
 /// What a solve reports about one trial. All errors in millimetres; RMS per frame is over the
 /// markers present in that frame.
@@ -66,6 +68,119 @@ pub struct TrialSummary {
     /// output motion whether the setup or the command line named them.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub setup: Option<SetupPaths>,
+    /// How the model was fitted to the subject before solving (`solve`, `compare` and `batch`
+    /// set it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<CalibrationSummary>,
+    /// Fit quality in plain words (`solve`, `compare` and `batch` set it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub quality: Option<Quality>,
+    /// Label swaps found in the solution, by frame ([`detect_label_swaps`](crate::ik::detect_label_swaps)).
+    pub label_swaps: Vec<LabelSwap>,
+}
+
+/// How the model was calibrated to the subject before a solve (`calibration` in a summary).
+#[derive(Clone, Debug, Serialize)]
+pub struct CalibrationSummary {
+    /// `"motion"` (from the trial itself), `"static"` (from a static trial) or `"none"`.
+    pub source: &'static str,
+    /// Frames fitted (0 for none).
+    pub frames: usize,
+    /// Their indices in the file (motion), or the static window's `[start, end)` (static).
+    pub frame_indices: Vec<usize>,
+    /// Scale factor per link.
+    pub scales: indexmap_like::OrderedMap,
+    /// RMS marker residual of the calibration fit (mm).
+    pub rms_mm: Option<Real>,
+    /// The static trial (static calibrations).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub static_trial: Option<String>,
+    /// The calibrated model written beside the outputs (`<trial>_subject.toml`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model_file: Option<String>,
+    /// Why there is no calibration (`source = "none"`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+    /// Time the calibration took (s).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub seconds: Option<Real>,
+}
+
+impl CalibrationSummary {
+    /// The summary of a calibration.
+    pub fn of(
+        report: &CalibrationReport,
+        static_trial: Option<String>,
+        model_file: Option<String>,
+    ) -> Self {
+        CalibrationSummary {
+            source: report.source.name(),
+            frames: match report.source {
+                CalibrationSource::Static => report.frames[1] - report.frames[0],
+                CalibrationSource::Motion => report.frame_indices.len(),
+            },
+            frame_indices: match report.source {
+                CalibrationSource::Static => report.frames.to_vec(),
+                CalibrationSource::Motion => report.frame_indices.clone(),
+            },
+            scales: indexmap_like::OrderedMap(
+                report
+                    .scales
+                    .iter()
+                    .map(|s| (s.link.clone(), Some(s.scale)))
+                    .collect(),
+            ),
+            rms_mm: report.rms_mm.is_finite().then_some(report.rms_mm),
+            static_trial,
+            model_file,
+            reason: None,
+            seconds: Some(report.seconds),
+        }
+    }
+
+    /// No calibration, and why.
+    pub fn none(reason: impl Into<String>) -> Self {
+        CalibrationSummary {
+            source: "none",
+            frames: 0,
+            frame_indices: Vec::new(),
+            scales: indexmap_like::OrderedMap::default(),
+            rms_mm: None,
+            static_trial: None,
+            model_file: None,
+            reason: Some(reason.into()),
+            seconds: None,
+        }
+    }
+
+    /// One line for a console or a report header.
+    pub fn line(&self) -> String {
+        match self.source {
+            "none" => format!(
+                "not calibrated ({})",
+                self.reason.as_deref().unwrap_or("no calibration asked for")
+            ),
+            source => format!(
+                "calibrated from {} ({} frames{}), fit RMS {}",
+                if source == "motion" {
+                    "the motion trial".to_string()
+                } else {
+                    format!(
+                        "the static trial {}",
+                        self.static_trial.as_deref().unwrap_or("")
+                    )
+                },
+                self.frames,
+                self.model_file
+                    .as_ref()
+                    .map(|m| format!("; model {m}"))
+                    .unwrap_or_default(),
+                self.rms_mm
+                    .map(|v| format!("{v:.1} mm"))
+                    .unwrap_or_else(|| "–".into())
+            ),
+        }
+    }
 }
 
 /// Where a path used by a solve came from.
@@ -198,5 +313,8 @@ pub fn summarize(
         units: "mm, s",
         settings_hash: None,
         setup: None,
+        calibration: None,
+        quality: None,
+        label_swaps: Vec::new(),
     }
 }

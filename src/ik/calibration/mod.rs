@@ -541,8 +541,89 @@ fn subset(traj: &MarkerTrajectories, frames: &[usize]) -> MarkerTrajectories {
     }
 }
 
-/// The motion calibration's frames: [`select_frames`] over `range`.
-fn motion_frames(
+/// Calibrates `model` to a subject from a motion trial: about
+/// [`MotionOptions::frames`] frames of `range`, spread over the trial's poses
+/// ([`select_frames`]), fitted jointly with the subject parameters under a robust loss.
+///
+/// ```no_run
+/// use anatomik::ik::{calibrate_motion, CalibrationOptions, MarkerSet};
+/// use anatomik::io::trc::{read_trc, TrcReadOptions};
+/// use anatomik::model::{builtin_source, ModelFile};
+/// let (walk, _) = read_trc("subject01_walk1.trc".as_ref(), &TrcReadOptions::default())?;
+/// let file = ModelFile::parse(builtin_source("anatomical").unwrap(), "anatomical")?;
+/// let cal = calibrate_motion(&file, &walk, &MarkerSet::gait2354(),
+///     &walk.up_axis.world_from_lab(), 0..walk.num_samples(), &CalibrationOptions::default())?;
+/// println!("{} frames, RMS {:.1} mm", cal.report.frame_indices.len(), cal.report.rms_mm);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+///
+/// # Errors
+/// As [`calibrate`]; [`CalibrationError::NoFrames`] when no frame holds enough markers.
+pub fn calibrate_motion(
+    model: &ModelFile,
+    traj: &MarkerTrajectories,
+    set: &MarkerSet,
+    world_from_lab: &Iso3,
+    range: Range<usize>,
+    options: &CalibrationOptions,
+) -> Result<Calibration, CalibrationError> {
+    let picked = motion_frames(model, traj, set, range.clone(), options)?;
+    calibrate_on_frames(model, traj, set, world_from_lab, &picked, range, options)
+}
+
+/// [`calibrate_motion`] on frames chosen by the caller (`compare` calibrates every model on
+/// the same frames); `window` is the range they were picked from, for the report.
+///
+/// # Errors
+/// As [`calibrate_motion`]; [`CalibrationError::FrameRange`] for a frame outside the trial.
+pub fn calibrate_on_frames(
+    model: &ModelFile,
+    traj: &MarkerTrajectories,
+    set: &MarkerSet,
+    world_from_lab: &Iso3,
+    frames: &[usize],
+    window: Range<usize>,
+    options: &CalibrationOptions,
+) -> Result<Calibration, CalibrationError> {
+    let n = traj.num_samples();
+    if frames.is_empty()
+        || frames.iter().any(|&f| f >= n)
+        || window.start >= window.end
+        || window.end > n
+    {
+        return Err(CalibrationError::FrameRange {
+            start: window.start,
+            end: window.end,
+            frames: n,
+        });
+    }
+    let sub = subset(traj, frames);
+    fit::fit(
+        model,
+        &fit::FitFrames {
+            traj: &sub,
+            index: frames.iter().map(|&f| traj.first_sample + f).collect(),
+            window: [
+                traj.first_sample + window.start,
+                traj.first_sample + window.end,
+            ],
+            time: [traj.time[window.start], traj.time[window.end - 1]],
+            source: CalibrationSource::Motion,
+            loss: options.motion.loss,
+        },
+        set,
+        world_from_lab,
+        options,
+    )
+}
+
+/// The frames [`calibrate_motion`] fits for these arguments ([`select_frames`] with the
+/// options' count and marker share, the marker set resolved against the model).
+///
+/// # Errors
+/// [`CalibrationError::FrameRange`], [`CalibrationError::NoFrames`], or an invalid model or
+/// marker set.
+pub fn motion_frames(
     model: &ModelFile,
     traj: &MarkerTrajectories,
     set: &MarkerSet,
@@ -572,53 +653,6 @@ fn motion_frames(
         });
     }
     Ok(picked)
-}
-
-/// Calibrates `model` to a subject from a motion trial: about
-/// [`MotionOptions::frames`] frames of `range`, spread over the trial's poses
-/// ([`select_frames`]), fitted jointly with the subject parameters under a robust loss.
-///
-/// ```no_run
-/// use anatomik::ik::{calibrate_motion, CalibrationOptions, MarkerSet};
-/// use anatomik::io::trc::{read_trc, TrcReadOptions};
-/// use anatomik::model::{builtin_source, ModelFile};
-/// let (walk, _) = read_trc("subject01_walk1.trc".as_ref(), &TrcReadOptions::default())?;
-/// let file = ModelFile::parse(builtin_source("anatomical").unwrap(), "anatomical")?;
-/// let cal = calibrate_motion(&file, &walk, &MarkerSet::gait2354(),
-///     &walk.up_axis.world_from_lab(), 0..walk.num_samples(), &CalibrationOptions::default())?;
-/// println!("{} frames, RMS {:.1} mm", cal.report.frame_indices.len(), cal.report.rms_mm);
-/// # Ok::<(), Box<dyn std::error::Error>>(())
-/// ```
-///
-/// # Errors
-/// As [`calibrate`]; [`CalibrationError::NoFrames`] when no frame holds enough markers.
-pub fn calibrate_motion(
-    model: &ModelFile,
-    traj: &MarkerTrajectories,
-    set: &MarkerSet,
-    world_from_lab: &Iso3,
-    range: Range<usize>,
-    options: &CalibrationOptions,
-) -> Result<Calibration, CalibrationError> {
-    let picked = motion_frames(model, traj, set, range.clone(), options)?;
-    let sub = subset(traj, &picked);
-    fit::fit(
-        model,
-        &fit::FitFrames {
-            traj: &sub,
-            index: picked.iter().map(|&f| traj.first_sample + f).collect(),
-            window: [
-                traj.first_sample + range.start,
-                traj.first_sample + range.end,
-            ],
-            time: [traj.time[range.start], traj.time[range.end - 1]],
-            source: CalibrationSource::Motion,
-            loss: options.motion.loss,
-        },
-        set,
-        world_from_lab,
-        options,
-    )
 }
 
 /// Sets up a static calibration's problem (see [`calibrate`]) without solving it; for tests
