@@ -117,15 +117,33 @@ fn batch_solves_good_trials_reports_bad_ones_and_a_second_run_does_no_work() {
     assert_eq!(paths.len(), 6);
     // Measured mean RMS (mm) and solved share (%): the bundled anatomical walk with the
     // anatomical and the hinge model, the gait-pig trial with its folder's marker weight (114 of
-    // 142 frames have enough markers). Each RMS within 2 %.
-    for (good, rms_mm, solved_pct) in [
-        ("synthetic/walk_anatomical.trc", 1.538, 100.0),
-        ("hinge/walk_anatomical.trc", 9.388, 100.0),
-        ("pig/gait-pig.c3d", 41.46, 80.28),
+    // 142 frames have enough markers), each calibrated from its motion (issue #11; uncalibrated
+    // they were 1.538, 9.388 and 41.46 mm). Each RMS within 2 %; the table's quality column says
+    // why the PiG fit is poor: 28 frames unsolved, and both subtalar angles on their bounds
+    // (the trial has no heel markers).
+    for (good, rms_mm, solved_pct, quality, reasons) in [
+        ("synthetic/walk_anatomical.trc", 1.547, 100.0, "good", ""),
+        ("hinge/walk_anatomical.trc", 7.327, 100.0, "good", ""),
+        (
+            "pig/gait-pig.c3d",
+            9.200,
+            80.28,
+            "poor",
+            "on_bound,on_bound,unsolved",
+        ),
     ] {
         let row = by_path(good);
         assert_eq!(row["status"], "ok", "{row}");
         assert!(row["error"].is_null());
+        assert_eq!(row["calibration"], "motion", "{row}");
+        assert_eq!(row["quality"], quality, "{row}");
+        let kinds: Vec<&str> = row["quality_reasons"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|k| k.as_str().unwrap())
+            .collect();
+        assert_eq!(kinds.join(","), reasons, "{row}");
         let rms = row["mean_rms_mm"].as_f64().unwrap();
         assert!((rms - rms_mm).abs() <= 0.02 * rms_mm, "{good}: {rms} mm");
         let pct = row["solved_pct"].as_f64().unwrap();
@@ -157,8 +175,12 @@ fn batch_solves_good_trials_reports_bad_ones_and_a_second_run_does_no_work() {
     }
     let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
     assert!(csv.starts_with(
-        "path,status,error,model,frames,solved,solved_pct,mean_rms_mm,max_rms_mm,seconds"
+        "path,status,error,model,frames,solved,solved_pct,mean_rms_mm,max_rms_mm,seconds,calibration,quality,quality_reasons"
     ));
+    assert!(
+        stderr.contains("quality poor (on_bound, on_bound, unsolved)"),
+        "the console table shows the verdict: {stderr}"
+    );
     assert_eq!(csv.lines().count(), 7);
     assert!(out.join("pig/gait-pig.mot").exists());
 
@@ -388,8 +410,38 @@ fn folder_settings_merge_from_the_root_down_and_statics_are_not_trials() {
     let r = rows(&out);
     let paths: Vec<&str> = r.iter().map(|x| x["path"].as_str().unwrap()).collect();
     assert_eq!(paths, ["a/b/walk.trc", "a/walk2.trc"]);
-    for row in &r {
+    // Each is calibrated on its static trial, and its summary records it (issue #11): the
+    // static trial, the subject model written beside the outputs, the scales and the fit RMS.
+    for (row, stem, st) in [
+        (&r[0], "a/b/walk", "a/b/cal.trc"),
+        (&r[1], "a/walk2", "a/static_01.trc"),
+    ] {
         assert_eq!(row["status"], "ok", "{row}");
+        assert_eq!(row["calibration"], "static", "{row}");
+        let s: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(out.join(format!("{stem}_summary.json"))).unwrap(),
+        )
+        .unwrap();
+        let cal = &s["calibration"];
+        assert_eq!(cal["source"], "static", "{cal}");
+        assert_eq!(
+            cal["static_trial"],
+            study.join(st).display().to_string(),
+            "{cal}"
+        );
+        assert!(out.join(format!("{stem}_subject.toml")).exists());
+        assert_eq!(
+            cal["model_file"],
+            out.join(format!("{stem}_subject.toml"))
+                .display()
+                .to_string()
+        );
+        // The middle second of the 3 s walk: frames 100..200; the walk is not static, so its
+        // markers move (the static check warns), but the fit is made.
+        assert_eq!(cal["frame_indices"], serde_json::json!([100, 200]), "{cal}");
+        assert_eq!(cal["frames"], 100, "{cal}");
+        assert!(cal["rms_mm"].as_f64().unwrap() > 0.0, "{cal}");
+        assert_eq!(cal["scales"].as_object().unwrap().len(), 11, "{cal}");
     }
 
     // A static trial that cannot be read fails its trials with the reason; failures are
@@ -746,9 +798,30 @@ fn issue_0010_batch_trial_timeout_fails_the_trial_and_the_next_run_retries_it() 
             .contains("the time budget ran out during the initial IK solve of the static pose"),
         "{cal}"
     );
+    // Without a static trial, the budget runs out in the motion calibration (issue #11)…
     for p in ["pig/gait-pig.c3d", "walk.trc"] {
         let x = row(&r, p);
         assert_eq!(x["status"], "failed", "{x}");
+        assert_eq!(x["failure"], "timeout", "{x}");
+        let e = x["error"].as_str().unwrap();
+        assert!(
+            e.starts_with("timed out after 0.000001 s (--trial-timeout): ")
+                && e.contains(
+                    "the time budget ran out during the initial IK solve of the calibration frames"
+                ),
+            "{e}"
+        );
+    }
+    // … and, uncalibrated, in the solve, before its first frame.
+    let o = batch(
+        &["--trial-timeout", "0.000001", "--calibrate", "none"],
+        &study,
+        &out,
+    );
+    assert_eq!(o.status.code(), Some(1));
+    let r = rows(&out);
+    for p in ["pig/gait-pig.c3d", "walk.trc"] {
+        let x = row(&r, p);
         assert_eq!(x["failure"], "timeout", "{x}");
         let e = x["error"].as_str().unwrap();
         assert!(

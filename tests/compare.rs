@@ -201,46 +201,107 @@ fn compare_with_a_static_trial_calibrates_every_model() {
     );
 }
 
-/// A real Plug-in Gait walk: compare runs and reports real numbers.
+/// `anatomik compare` on `trial` with the Plug-in Gait set and `extra` flags; the comparison.
+fn compare_pig(
+    trial: &std::path::Path,
+    name: &str,
+    extra: &[&str],
+) -> (serde_json::Value, crate::common::TempDir) {
+    let out = tmp(name);
+    let o = anatomik()
+        .arg("compare")
+        .arg(trial)
+        .args(["--markerset", "plug-in-gait", "--quiet"])
+        .args(extra)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    (read_json(&out.join("compare.json")), out)
+}
+
+/// A real Plug-in Gait walk: compare runs and reports real numbers, uncalibrated
+/// (`--calibrate none`) and calibrated from the motion (the default).
 #[test]
 fn compare_runs_on_a_plug_in_gait_trial() {
     let Some(trial) = crate::require_data!("c3d/c3dorg_s03_gait-pig.c3d") else {
         return;
     };
-    let out = tmp("compare-pig");
-    let o = anatomik()
-        .arg("compare")
-        .arg(&trial)
-        .args(["--markerset", "plug-in-gait", "--quiet", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let c = read_json(&out.join("compare.json"));
     // Uncalibrated generic models: hinge 40.85 mm, anatomical 41.04 mm (measured), each within
-    // 2 %; 114 of 142 frames have enough markers.
-    let models = c["models"].as_array().unwrap();
-    assert_eq!(models.len(), 2);
-    for (m, measured) in models.iter().zip([40.85, 41.04]) {
-        let rms = m["mean_rms_mm"].as_f64().unwrap();
-        assert!((rms - measured).abs() <= 0.02 * measured, "{m}");
-        assert_eq!(m["solved"].as_u64().unwrap(), 114);
-        // The marker set has 16 labels; this trial lacks some of them.
-        assert!(m["markers"].as_object().unwrap().len() >= 10, "{m}");
+    // 2 %; 114 of 142 frames have enough markers. Calibrated from the motion (issue #11), each
+    // on its own on the same 31 frames: hinge 10.23 mm, anatomical 9.02 mm.
+    for (flags, measured, calibrated) in [
+        (&["--calibrate", "none"][..], [40.85, 41.04], false),
+        (&[][..], [10.23, 9.02], true),
+    ] {
+        let (c, out) = compare_pig(&trial, "compare-pig", flags);
+        let models = c["models"].as_array().unwrap();
+        assert_eq!(models.len(), 2);
+        assert_eq!(c["calibrated"], calibrated);
+        for (m, measured) in models.iter().zip(measured) {
+            let rms = m["mean_rms_mm"].as_f64().unwrap();
+            assert!((rms - measured).abs() <= 0.02 * measured, "{m}");
+            assert_eq!(m["solved"].as_u64().unwrap(), 114);
+            // The marker set has 16 labels; this trial lacks some of them.
+            assert!(m["markers"].as_object().unwrap().len() >= 10, "{m}");
+            // 28 of 142 frames unsolved: a poor fit, and the verdict says why.
+            assert_eq!(m["quality"]["verdict"], "poor", "{m}");
+            let kinds: Vec<&str> = m["quality"]["reasons"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|r| r["kind"].as_str().unwrap())
+                .collect();
+            assert!(kinds.contains(&"unsolved"), "{kinds:?}");
+        }
+        let d = &c["comparisons"][0]["rms_difference"];
+        assert_eq!(d["n"].as_u64().unwrap(), 114);
+        // The difference is the paired mean of the per-frame differences, so it equals the
+        // difference of the means over the same frames.
+        let diff = d["mean"].as_f64().unwrap();
+        let means: Vec<f64> = models
+            .iter()
+            .map(|m| m["mean_rms_mm"].as_f64().unwrap())
+            .collect();
+        assert!(
+            (diff.abs() - (means[0] - means[1]).abs()).abs() < 1e-9,
+            "{d}"
+        );
+        let summary = c["summary"].as_str().unwrap();
+        if calibrated {
+            assert!(
+                summary.contains(
+                    "each calibrated on its own from the motion trial, on the same 31 frames"
+                ),
+                "{summary}"
+            );
+            // Each model's calibrated model and the same frames in both summaries.
+            let frames: Vec<serde_json::Value> = ["hinge", "anatomical"]
+                .iter()
+                .map(|m| {
+                    assert!(
+                        out.join(format!("c3dorg_s03_gait-pig_{m}_subject.toml"))
+                            .exists()
+                    );
+                    let s = read_json(&out.join(format!("c3dorg_s03_gait-pig_{m}_summary.json")));
+                    assert_eq!(s["calibration"]["source"], "motion");
+                    s["calibration"]["frame_indices"].clone()
+                })
+                .collect();
+            assert_eq!(frames[0], frames[1]);
+            let md = std::fs::read_to_string(out.join("compare.md")).unwrap();
+            assert!(
+                md.contains("## Subject calibration and fit quality"),
+                "{md}"
+            );
+        } else {
+            assert!(
+                summary.contains("each as loaded, without calibration"),
+                "{summary}"
+            );
+        }
     }
-    let d = &c["comparisons"][0]["rms_difference"];
-    assert_eq!(d["n"].as_u64().unwrap(), 114);
-    // The difference is the paired mean of the per-frame differences, so it equals the
-    // difference of the means over the same frames.
-    let diff = d["mean"].as_f64().unwrap();
-    let means: Vec<f64> = models
-        .iter()
-        .map(|m| m["mean_rms_mm"].as_f64().unwrap())
-        .collect();
-    assert!(
-        (diff.abs() - (means[0] - means[1]).abs()).abs() < 1e-9,
-        "{d}"
-    );
 }
 
 // ---------------------------------------------------------------------------------------------

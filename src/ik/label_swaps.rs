@@ -3,9 +3,11 @@
 //!
 //! For each marker, frame by frame over the solved frames where it is present: its baseline is
 //! the median of its last [`BASELINE_FRAMES`] errors before the frame; a *jump* is an error
-//! above the baseline by [`SWAP_JUMP`] that *stays* (the next [`SWAP_STAY`] frames where the
-//! marker is present are all above the baseline by half the jump). The episode lasts until the
-//! error is back within half a jump of the baseline for [`SWAP_STAY`] frames in a row.
+//! above the baseline by [`SWAP_JUMP`] that *stays*: the frames where the marker is present in
+//! the next [`SWAP_STAY`] seconds (at least [`SWAP_STAY_FRAMES`] of them) are all above the
+//! baseline by half the jump. The episode lasts until the error is back within half a jump of
+//! the baseline for as many frames in a row. Markers sit 5 cm and more apart, so a swap moves a
+//! label by more than the jump; soft-tissue wobble and a marker's brief glitch do not stay.
 //!
 //! Two markers `a` and `b` are paired when their jumps start within a frame of each other and
 //! at the first frame each label's observed position lies nearer the model's position of the
@@ -24,9 +26,11 @@ use crate::math::{Iso3, Real, Vec3};
 use crate::model::Figure;
 
 /// The rise of a marker's error over its baseline that counts as a jump (m).
-pub const SWAP_JUMP: Real = 0.03;
-/// How many present frames a jump must stay (and a return must hold).
-pub const SWAP_STAY: usize = 5;
+pub const SWAP_JUMP: Real = 0.04;
+/// How long a jump must stay (and a return must hold), s.
+pub const SWAP_STAY: Real = 0.1;
+/// … and in frames at least.
+pub const SWAP_STAY_FRAMES: usize = 5;
 /// How many earlier present frames make a marker's baseline.
 pub const BASELINE_FRAMES: usize = 15;
 
@@ -69,8 +73,9 @@ impl std::fmt::Display for LabelSwap {
 /// One marker's jump: (solution frame index of the start, of the end, the rise in metres).
 type Jump = (usize, usize, Real);
 
-/// The jumps of one error series (NaN = absent), in solution frame indices.
-fn jumps(series: &[Real]) -> Vec<Jump> {
+/// The jumps of one error series (NaN = absent), in solution frame indices; a jump must stay
+/// `stay` present frames.
+fn jumps(series: &[Real], stay: usize) -> Vec<Jump> {
     let present: Vec<usize> = (0..series.len())
         .filter(|&t| series[t].is_finite())
         .collect();
@@ -83,8 +88,8 @@ fn jumps(series: &[Real]) -> Vec<Jump> {
         let baseline = base[base.len() / 2];
         let e = series[present[i]];
         let stays = |from: usize| {
-            present.len() >= from + SWAP_STAY
-                && present[from..from + SWAP_STAY]
+            present.len() >= from + stay
+                && present[from..from + stay]
                     .iter()
                     .all(|&t| series[t] > baseline + SWAP_JUMP / 2.0)
         };
@@ -93,7 +98,7 @@ fn jumps(series: &[Real]) -> Vec<Jump> {
             let mut j = i + 1;
             let mut end = present[present.len() - 1];
             while j < present.len() {
-                if present[j..(j + SWAP_STAY).min(present.len())]
+                if present[j..(j + stay).min(present.len())]
                     .iter()
                     .all(|&t| series[t] <= baseline + SWAP_JUMP / 2.0)
                 {
@@ -146,7 +151,19 @@ pub fn detect_label_swaps(
                 .collect()
         })
         .collect();
-    let found: Vec<Vec<Jump>> = series.iter().map(|s| jumps(s)).collect();
+    // Frames per SWAP_STAY, from the median sample interval.
+    let mut dt: Vec<Real> = sol
+        .frames
+        .windows(2)
+        .map(|w| w[1].time - w[0].time)
+        .filter(|d| d.is_finite() && *d > 0.0)
+        .collect();
+    dt.sort_unstable_by(Real::total_cmp);
+    let stay = dt
+        .get(dt.len() / 2)
+        .map_or(SWAP_STAY_FRAMES, |d| (SWAP_STAY / d).ceil() as usize)
+        .max(SWAP_STAY_FRAMES);
+    let found: Vec<Vec<Jump>> = series.iter().map(|s| jumps(s, stay)).collect();
     let observed = |t: usize, i: usize| -> Option<Vec3> {
         traj.get(frames.start + t, map.pairs[i].point)
             .map(|y| (world_from_lab * Point3::from(y)).coords)
@@ -229,7 +246,7 @@ mod tests {
             *v = 0.06;
         }
         s[50] = Real::NAN;
-        let j = jumps(&s);
+        let j = jumps(&s, 5);
         assert_eq!(j.len(), 1, "{j:?}");
         assert_eq!((j[0].0, j[0].1), (30, 44));
         assert!((j[0].2 - 0.055).abs() < 1e-12);
@@ -241,7 +258,7 @@ mod tests {
         for v in &mut s[20..] {
             *v = 0.09;
         }
-        let j = jumps(&s);
+        let j = jumps(&s, 5);
         assert_eq!(j.len(), 1);
         assert_eq!((j[0].0, j[0].1), (20, 39));
         assert!((j[0].2 - 0.08).abs() < 1e-12);

@@ -24,7 +24,7 @@ pub use calibration::{
 };
 pub use functional::{FunctionalCentre, functional_joint_centre};
 pub use lab::{LabDecidedBy, LabRotation, LabToWorld, lab_to_world};
-pub use label_swaps::{LabelSwap, SWAP_JUMP, detect_label_swaps};
+pub use label_swaps::{LabelSwap, SWAP_JUMP, SWAP_STAY, detect_label_swaps};
 pub use markerset::{
     MappedMarker, MarkerMap, MarkerSet, MarkerSetEntry, MarkerSetError, MarkerSetFile,
     MarkerSetHeader, Measurement,

@@ -246,7 +246,12 @@ pub(crate) fn setup(
     )
     .map_err(|e| match e {
         IkError::TimedOut { .. } => CalibrationError::TimedOut {
-            stage: "the initial IK solve of the calibration frames".into(),
+            stage: match frames.source {
+                CalibrationSource::Static => "the initial IK solve of the static pose".into(),
+                CalibrationSource::Motion => {
+                    "the initial IK solve of the calibration frames".into()
+                }
+            },
         },
         e => CalibrationError::InitialPose(e.to_string()),
     })?;
