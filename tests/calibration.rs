@@ -498,7 +498,10 @@ fn calib_plug_in_gait_trials_from_their_own_static_frame() {
         ("c3dorg_s00_Vicon_pyCGM2_CGM24_Walking01.c3d", 9.87),
         ("c3dorg_s32_vicon_zerowire.c3d", 12.10),
         ("pycgm_Movement_trial.c3d", 20.52),
-        ("c3dorg_s03_gait-pig-nz.c3d", 41.59),
+        // 41.59 mm in the issue's table: the cold start of frames 0–35 then landed with the
+        // pelvis turned (only LASI and RASI on the pelvis, 130 mm RMS there); since issue #11
+        // a root with too few markers is placed by a rigid fit of the whole figure.
+        ("c3dorg_s03_gait-pig-nz.c3d", 22.00),
     ] {
         let Some(traj) = read_c3d_data(name) else {
             return;

@@ -1,4 +1,5 @@
-//! `anatomik calibrate`: scale a model to a subject from a static trial and place its markers.
+//! `anatomik calibrate`: scale a model to a subject from a static trial and place its markers;
+//! with `--setup`, as an OpenSim Scale tool setup says.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -11,6 +12,7 @@ use anatomik::ik::{
     Calibration, CalibrationOptions, FunctionalTrial, MarkerSet, calibrate, calibrate_functional,
     lab_to_world,
 };
+use anatomik::model::ModelFile;
 
 use super::model_arg::load_model_file;
 use super::solve::{TimeRange, frame_range, load_markerset};
@@ -18,14 +20,22 @@ use super::trial_arg::{LabArgs, UnitsArg, UpArg, read_trial};
 
 #[derive(Args, Debug)]
 pub struct CalibrateArgs {
-    /// The static trial: a .c3d or .trc file.
-    static_trial: PathBuf,
-    /// Built-in model name (anatomical, hinge) or a model file (.toml, .osim, .bioMod).
-    #[arg(long, default_value = "anatomical")]
-    model: String,
-    /// Marker set: a TOML file, `plug-in-gait`, `gait2354`, or `identity`.
-    #[arg(long, default_value = "identity")]
-    markerset: String,
+    /// The static trial: a .c3d or .trc file [default with --setup: the setup's marker file].
+    static_trial: Option<PathBuf>,
+    /// Built-in model name (anatomical, hinge) or a model file (.toml, .osim, .bioMod)
+    /// [default: with --setup, the setup's model_file with its marker_set_file; else anatomical].
+    #[arg(long)]
+    model: Option<String>,
+    /// Marker set: a TOML file, `plug-in-gait`, `gait2354`, or `identity` (trial labels = model
+    /// marker names) [default: identity].
+    #[arg(long)]
+    markerset: Option<String>,
+    /// An OpenSim Scale tool setup (XML): its generic model and marker set, mass and height,
+    /// measurement set and manual scales (ModelScaler, over its time range), and its marker
+    /// placer's weights, static window and `max_marker_movement`. The command line overrides
+    /// what it names.
+    #[arg(long, value_name = "SETUP.xml")]
+    setup: Option<PathBuf>,
     /// Subject mass (kg), written to the model.
     #[arg(long, value_name = "KG")]
     mass: Option<f64>,
@@ -81,6 +91,10 @@ pub struct CalibrationPlan<'a> {
     pub functional: Option<&'a Path>,
     /// The static check's threshold (m).
     pub max_movement: f64,
+    /// The model already loaded (with its source), instead of loading `model`.
+    pub file: Option<(&'a ModelFile, &'a str)>,
+    /// Calibration options to start from (a Scale setup's held scales), instead of the default.
+    pub options: Option<&'a CalibrationOptions>,
 }
 
 /// Runs a calibration and writes the model and the JSON report.
@@ -124,10 +138,16 @@ pub fn calibrate_plan(
     plan: &CalibrationPlan<'_>,
     deadline: Option<std::time::Instant>,
 ) -> Result<(Calibration, String, String)> {
-    let (file, warnings, source) = load_model_file(plan.model, "--model")?;
-    for w in &warnings {
-        errln!("warning: {source}: {w}");
-    }
+    let (file, source) = match plan.file {
+        Some((f, s)) => (f.clone(), s.to_owned()),
+        None => {
+            let (file, warnings, source) = load_model_file(plan.model, "--model")?;
+            for w in &warnings {
+                errln!("warning: {source}: {w}");
+            }
+            (file, source)
+        }
+    };
     let (fig, _) = file
         .build(&source)
         .with_context(|| format!("loading model {source}"))?;
@@ -159,13 +179,14 @@ pub fn calibrate_plan(
     } else {
         middle_window(&traj.time, 1.0)
     };
+    let base = plan.options.cloned().unwrap_or_default();
     let mut options = CalibrationOptions {
-        mass: plan.mass,
-        height: plan.height,
+        mass: plan.mass.or(base.mass),
+        height: plan.height.or(base.height),
         deadline,
-        ..CalibrationOptions::default()
+        ..base
     };
-    if let (Some(h), Some(h0)) = (plan.height, fig.parameters().height) {
+    if let (Some(h), Some(h0), None) = (plan.height, fig.parameters().height, plan.options) {
         let s = h / h0;
         anyhow::ensure!(
             (0.7..=1.4).contains(&s),
@@ -228,7 +249,10 @@ pub fn calibrate_plan(
         }
     }
     .with_context(|| format!("calibrating {source} on {name}"))?;
-    if !cal.report.markers.iter().any(|m| m.fixed) && cal.report.measurements.is_empty() {
+    if !cal.report.markers.iter().any(|m| m.fixed)
+        && cal.report.measurements.is_empty()
+        && plan.options.is_none()
+    {
         errln!(
             "warning: no observed marker is fixed and the marker set has no measurements: the scale \
              factors stay at their initial values (flag bony landmarks `fixed` in the model or the \
@@ -238,21 +262,147 @@ pub fn calibrate_plan(
     Ok((cal, name, source))
 }
 
+/// `calibrate --setup`: what the Scale setup decides (the model, the marker set, the held
+/// scales, the static trial and window), resolved against the command line.
+struct FromSetup {
+    file: ModelFile,
+    source: String,
+    set: MarkerSet,
+    options: CalibrationOptions,
+    static_trial: PathBuf,
+    window: Option<(f64, f64)>,
+    max_movement: Option<f64>,
+}
+
+fn from_setup(args: &CalibrateArgs, path: &Path) -> Result<FromSetup> {
+    use anatomik::io::opensim_scale::{read_marker_set, read_scale_setup};
+    let name = path.display().to_string();
+    let setup = read_scale_setup(path)?;
+    for w in &setup.warnings {
+        errln!("warning: {w}");
+    }
+    let mut notes = Vec::new();
+    let (mut file, source) = match (&args.model, &setup.model_file) {
+        (Some(m), _) => {
+            let (f, _, s) = load_model_file(m, "--model")?;
+            (f, s)
+        }
+        (None, Some(m)) => {
+            let p = setup.resolve(m);
+            let (f, _, s) =
+                load_model_file(&p.display().to_string(), &format!("{name}: model_file"))?;
+            (f, s)
+        }
+        (None, None) => {
+            let (f, _, s) = load_model_file("anatomical", "--model")?;
+            (f, s)
+        }
+    };
+    // The setup's marker set goes on its own model (a model from --model keeps its markers).
+    if let (None, Some(ms)) = (&args.model, &setup.marker_set_file) {
+        let markers = read_marker_set(&setup.resolve(ms))
+            .with_context(|| format!("{name}: marker_set_file"))?;
+        anatomik::ik::calibration::opensim::apply_marker_set(&mut file, &markers, &mut notes);
+    }
+    let (fig, _) = file
+        .build(&source)
+        .with_context(|| format!("loading model {source}"))?;
+    let set = load_markerset(
+        args.markerset.as_deref().unwrap_or("identity"),
+        &fig,
+        "--markerset",
+    )?;
+    let marker_file = |f: Option<&String>| f.map(|m| setup.resolve(m));
+    let scaler_file = marker_file(setup.scaler.as_ref().and_then(|s| s.marker_file.as_ref()));
+    let placer_file = marker_file(setup.placer.as_ref().and_then(|p| p.marker_file.as_ref()));
+    let static_trial = args
+        .static_trial
+        .clone()
+        .or(placer_file.clone())
+        .or(scaler_file.clone())
+        .with_context(|| {
+            format!("{name}: the setup names no marker_file; give the static trial")
+        })?;
+    // The measurements, on the model scaler's marker file and window.
+    let scaler_trial = scaler_file.unwrap_or_else(|| static_trial.clone());
+    let (traj, _) = read_trial(&scaler_trial, args.lab.units, args.lab.up)?;
+    let frames = match setup.scaler.as_ref().and_then(|s| s.time_range) {
+        Some((a, b)) => {
+            let mut w = Vec::new();
+            frame_range(
+                &traj.time,
+                TimeRange {
+                    from: Some((a, "the model scaler's time_range start")),
+                    to: Some((b, "the model scaler's time_range end")),
+                },
+                &mut w,
+            )
+            .with_context(|| scaler_trial.display().to_string())?
+        }
+        None => 0..traj.num_samples(),
+    };
+    let lab = lab_to_world(&fig, traj.up_axis, args.lab.up.map(Into::into)).world_from_lab();
+    let plan =
+        anatomik::ik::calibration::opensim::scale_plan(&file, &setup, &set, &traj, frames, &lab)
+            .with_context(|| format!("{name}: the model scaler"))?;
+    for n in notes.iter().chain(&plan.notes) {
+        errln!("note: {name}: {n}");
+    }
+    for m in &plan.measured {
+        errln!(
+            "note: {name}: measurement {} = {:.5} ({} pairs) for {}",
+            m.name,
+            m.scale,
+            m.pairs_used,
+            m.links.join(" ")
+        );
+    }
+    Ok(FromSetup {
+        file,
+        source,
+        set: plan.set,
+        options: plan.options,
+        static_trial,
+        window: plan.placer_window,
+        max_movement: plan.max_marker_movement,
+    })
+}
+
 pub fn run(args: CalibrateArgs) -> Result<ExitCode> {
+    let from = args
+        .setup
+        .as_deref()
+        .map(|p| from_setup(&args, p))
+        .transpose()?;
+    let static_trial = match (&args.static_trial, &from) {
+        (Some(s), _) => s.clone(),
+        (None, Some(f)) => f.static_trial.clone(),
+        (None, None) => anyhow::bail!(
+            "no static trial: give a .c3d or .trc file (or an OpenSim Scale setup with --setup)"
+        ),
+    };
+    let model = args.model.clone().unwrap_or_else(|| "anatomical".into());
+    let markerset = args.markerset.clone().unwrap_or_else(|| "identity".into());
+    let window = from.as_ref().and_then(|f| f.window);
     let plan = CalibrationPlan {
-        static_trial: &args.static_trial,
-        model: &args.model,
-        markerset: &args.markerset,
+        static_trial: &static_trial,
+        model: &model,
+        markerset: &markerset,
         mass: args.mass,
         height: args.height,
-        from: args.from,
-        to: args.to,
+        from: args.from.or(window.map(|w| w.0)),
+        to: args.to.or(window.map(|w| w.1)),
         units: args.lab.units,
         up: args.lab.up,
         functional: args.functional.as_deref(),
-        set: None,
+        set: from.as_ref().map(|f| &f.set),
         strict: args.strict,
-        max_movement: args.max_marker_movement * 1e-3,
+        max_movement: from
+            .as_ref()
+            .and_then(|f| f.max_movement)
+            .unwrap_or(args.max_marker_movement * 1e-3),
+        file: from.as_ref().map(|f| (&f.file, f.source.as_str())),
+        options: from.as_ref().map(|f| &f.options),
     };
     let report = args
         .report

@@ -154,6 +154,8 @@ pub fn fit_subject(
             functional: None,
             strict: false,
             max_movement: anatomik::ik::calibration::STATIC_MOVEMENT_LIMIT,
+            file: None,
+            options: None,
         };
         let (cal, _, source) = calibrate_plan(&plan, request.deadline)?;
         let written = match out {

@@ -1009,12 +1009,19 @@ impl<'f> TrialSolver<'f> {
             .copied()
             .filter(|c| chain.contains(&fig.coordinates()[c.index()].joint))
             .collect();
-        let obs: Vec<usize> = observations
+        let mut obs: Vec<usize> = observations
             .iter()
             .enumerate()
             .filter(|(_, o)| fig.markers()[o.marker.index()].link == root_link)
             .map(|(i, _)| i)
             .collect();
+        if obs.len() < 3 {
+            // Too few root markers to place the root alone (Plug-in Gait without the PSIS
+            // markers): place it by fitting the whole figure, in its default pose, rigidly to
+            // all the markers (issue #11: a cold start from the default root position otherwise
+            // lands with the pelvis turned, 130 mm RMS, on c3dorg_s03_gait-pig-nz).
+            obs = (0..observations.len()).collect();
+        }
         let root = (!root_coords.is_empty() && obs.len() >= 3)
             .then(|| SubFit::new(fig, &observations, obs, &root_coords, free, &bounds));
         let m = problem.num_residuals();

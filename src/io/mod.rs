@@ -11,6 +11,7 @@ pub mod csv;
 mod import;
 mod markers;
 pub mod mot;
+pub mod opensim_scale;
 pub mod opensim_setup;
 pub mod osim;
 pub mod trc;

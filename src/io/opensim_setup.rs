@@ -227,7 +227,7 @@ pub fn read_ik_setup(path: &Path) -> Result<IkSetup, SetupError> {
     parse_ik_setup(&text, &p, &dir)
 }
 
-fn read_text(path: &Path, p: &str) -> Result<String, SetupError> {
+pub(crate) fn read_text(path: &Path, p: &str) -> Result<String, SetupError> {
     let bytes = crate::limits::read_bounded(path, MAX_TEXT_FILE_BYTES, "an OpenSim IK setup")
         .map_err(|source| SetupError::Io {
             path: p.to_owned(),
@@ -410,7 +410,7 @@ fn parse_ik_task_set(
     Ok((m, c, w))
 }
 
-fn parse<'a>(text: &'a str, path: &str) -> Result<xml::Parsed<'a>, SetupError> {
+pub(crate) fn parse<'a>(text: &'a str, path: &str) -> Result<xml::Parsed<'a>, SetupError> {
     xml::parse(text).map_err(|e| {
         let path = path.to_owned();
         let (line, column, message) = (e.line, e.column, e.message);
@@ -432,13 +432,15 @@ fn parse<'a>(text: &'a str, path: &str) -> Result<xml::Parsed<'a>, SetupError> {
     })
 }
 
-struct Reader<'a, 'i> {
-    path: &'a str,
-    doc: &'a roxmltree::Document<'i>,
+/// Reads values out of a parsed setup, naming the file and line in its errors (shared with
+/// [`opensim_scale`](super::opensim_scale)).
+pub(crate) struct Reader<'a, 'i> {
+    pub(crate) path: &'a str,
+    pub(crate) doc: &'a roxmltree::Document<'i>,
 }
 
 impl Reader<'_, '_> {
-    fn bad(&self, n: Node<'_, '_>, element: &str, expected: &'static str) -> SetupError {
+    pub(crate) fn bad(&self, n: Node<'_, '_>, element: &str, expected: &'static str) -> SetupError {
         SetupError::BadValue {
             path: self.path.to_owned(),
             line: xml::line(self.doc, n),
@@ -448,7 +450,12 @@ impl Reader<'_, '_> {
         }
     }
 
-    fn opt_number(&self, n: Node<'_, '_>, tag: &str, el: &str) -> Result<Option<Real>, SetupError> {
+    pub(crate) fn opt_number(
+        &self,
+        n: Node<'_, '_>,
+        tag: &str,
+        el: &str,
+    ) -> Result<Option<Real>, SetupError> {
         match xml::child(n, tag) {
             None => Ok(None),
             Some(c) if xml::text(c).is_empty() => Ok(None),
@@ -458,7 +465,12 @@ impl Reader<'_, '_> {
         }
     }
 
-    fn opt_bool(&self, n: Node<'_, '_>, tag: &str, el: &str) -> Result<Option<bool>, SetupError> {
+    pub(crate) fn opt_bool(
+        &self,
+        n: Node<'_, '_>,
+        tag: &str,
+        el: &str,
+    ) -> Result<Option<bool>, SetupError> {
         match xml::child(n, tag) {
             None => Ok(None),
             Some(c) if xml::text(c).is_empty() => Ok(None),
@@ -469,7 +481,7 @@ impl Reader<'_, '_> {
     }
 
     #[allow(clippy::type_complexity)]
-    fn tasks(
+    pub(crate) fn tasks(
         &self,
         ts: Node<'_, '_>,
     ) -> Result<(Vec<MarkerTask>, Vec<CoordinateTask>, Vec<String>), SetupError> {

@@ -54,7 +54,7 @@ pub struct CalibrationSetup {
 }
 
 /// Scale factors from the marker set's measurements, averaged over the frames.
-fn measure_scales(
+pub(crate) fn measure_scales(
     generic: &Figure,
     set: &MarkerSet,
     traj: &MarkerTrajectories,

@@ -29,6 +29,7 @@
 
 mod fit;
 mod frames;
+pub mod opensim;
 pub mod problem;
 mod scale;
 mod static_check;
@@ -653,6 +654,33 @@ pub fn motion_frames(
         });
     }
     Ok(picked)
+}
+
+/// The marker set's marker-pair measurements ([`MarkerSet::measurements`]) on frames `frames`
+/// of `traj`: for each, the mean over its pairs and the frames of the measured distance over
+/// the model's distance in its default pose (OpenSim's ModelScaler).
+///
+/// # Errors
+/// [`CalibrationError::FrameRange`] for an empty or outside range; an invalid model or marker
+/// set; a measurement naming a marker the model lacks.
+pub fn measure(
+    model: &ModelFile,
+    traj: &MarkerTrajectories,
+    frames: Range<usize>,
+    set: &MarkerSet,
+    world_from_lab: &Iso3,
+) -> Result<Vec<MeasuredScale>, CalibrationError> {
+    if frames.start >= frames.end || frames.end > traj.num_samples() {
+        return Err(CalibrationError::FrameRange {
+            start: frames.start,
+            end: frames.end,
+            frames: traj.num_samples(),
+        });
+    }
+    let sub = subset(traj, &frames.collect::<Vec<_>>());
+    let (generic, _) = model.build("<generic model>")?;
+    let map = set.resolve(&generic, &sub.labels, "<marker set>")?;
+    fit::measure_scales(&generic, set, &sub, &map, world_from_lab)
 }
 
 /// Sets up a static calibration's problem (see [`calibrate`]) without solving it; for tests

@@ -5,7 +5,7 @@
 //! Shared block `s = [σ (scale groups), c (3 per corrected joint), δ (3 per free marker)]`.
 //! In frame `k`, the marker `m` on link `L` sits at `p = world_from_L(q_k, σ, c) · (σ_L o_m + δ_m)`
 //! and its residual is `√(w_m/w̄) (p − y_km)` (zero rows when it is missing). The shared-only
-//! rows are the priors `α (σ − σ⁰)`, `γ c` and `β δ`.
+//! rows are the priors `α (σ − σ⁰)`, `γ c` and `β √(w_m/w̄) δ_m`.
 //!
 //! The Jacobian (`docs/calibration.md` § Jacobian): the pose columns are the point's
 //! velocities under each DOF ([`point_dofs`]); `∂p/∂σ_L = R_L o_m`; for each ancestor `k` with
@@ -374,11 +374,16 @@ impl ArrowProblem for CalibrationProblem {
                 c[(t, t)] = self.shift_prior;
             }
         }
-        let od = self.n_scales + self.n_shifts;
-        for t in od..od + self.n_delta {
-            r[base + t] = self.offset_prior * x[s0 + t];
-            if let Some(c) = prior.as_deref_mut() {
-                c[(t, t)] = self.offset_prior;
+        // Each marker's offset prior carries its weight, so that a correction costs the same
+        // against its own residual whatever the marker weighs.
+        for o in &self.obs {
+            let Some(d) = o.delta else { continue };
+            let w = self.offset_prior * o.sqrt_w;
+            for t in d..d + 3 {
+                r[base + t] = w * x[s0 + t];
+                if let Some(c) = prior.as_deref_mut() {
+                    c[(t, t)] = w;
+                }
             }
         }
         Ok(())
