@@ -429,7 +429,7 @@ fn issue_0011_a_label_swap_neither_pulls_the_calibration_nor_goes_unreported() {
         );
         outcome.push((ds, dm, rms - rms0));
     }
-    // Measured: Cauchy 1.77 %, 7.3 mm, +0.12 mm; least squares 32 %, 103 mm, +20.7 mm.
+    // Measured: Cauchy 1.73 %, 7.2 mm, +0.12 mm; least squares 29 %, 95 mm, +20.9 mm.
     let (ds, dm, drms) = outcome[0];
     assert!(ds < 0.025 && dm < 0.010 && drms < 0.3, "{:?}", outcome[0]);
     let (ds, dm, drms) = outcome[1];

@@ -247,7 +247,11 @@ pub fn parse_scale_setup(text: &str, path: &str, dir: &Path) -> Result<ScaleSetu
                     match text.split_whitespace().collect::<Vec<_>>().as_slice() {
                         [a, b] => pairs.push([(*a).to_owned(), (*b).to_owned()]),
                         _ => {
-                            return Err(r.bad(p, &format!("{el} › MarkerPair"), "two marker names"));
+                            return Err(r.bad(
+                                p,
+                                &format!("{el} › MarkerPair"),
+                                "two marker names",
+                            ));
                         }
                     }
                 }

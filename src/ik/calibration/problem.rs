@@ -67,7 +67,6 @@ pub struct CalibrationProblem {
     pub(crate) shift_param: Vec<Option<usize>>,
     pub(crate) n_scales: usize,
     pub(crate) n_shifts: usize,
-    pub(crate) n_delta: usize,
     pub(crate) obs: Vec<CalObs>,
     /// Per frame, per observation: the target (world, m) or `None`.
     pub(crate) targets: Vec<Vec<Option<Vec3>>>,
@@ -147,7 +146,6 @@ impl CalibrationProblem {
             shift_param: p.shift_param,
             n_scales,
             n_shifts: p.n_shifts,
-            n_delta: p.n_delta,
             obs: p.obs,
             targets: p.targets,
             scale_prior: p.priors[0],
