@@ -14,6 +14,7 @@ mod import;
 pub mod keypoints;
 mod markers;
 pub mod mot;
+pub mod opensim_scale;
 pub mod opensim_setup;
 pub mod osim;
 pub mod trc;
