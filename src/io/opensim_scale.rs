@@ -24,7 +24,8 @@
 //!     <time_range> 1 2 </time_range></ModelScaler>
 //! </ScaleTool></OpenSimDocument>"#;
 //! let s = parse_scale_setup(text, "setup.xml", std::path::Path::new("."))?;
-//! assert_eq!((s.mass, s.height), (Some(72.6), Some(1.8034)));
+//! assert_eq!(s.mass, Some(72.6));
+//! assert!((s.height.unwrap() - 1.8034).abs() < 1e-12); // written in mm: 1803.4
 //! let scaler = s.scaler.unwrap();
 //! assert_eq!(scaler.measurements[0].pairs, vec![["R.ASIS".to_string(), "L.ASIS".to_string()]]);
 //! assert_eq!(scaler.manual[0].segment, "femur_r");

@@ -22,5 +22,6 @@ pub use outputs::{
 };
 pub use study::{Study, StudyMarker, StudyPair, study, study_html};
 pub use summary::{
-    CalibrationSummary, CameraErrors, PathOrigin, SetupPaths, TrialSummary, camera_errors, summarize,
+    CalibrationSummary, CameraErrors, PathOrigin, SetupPaths, TrialSummary, camera_errors,
+    summarize,
 };

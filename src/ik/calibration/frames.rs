@@ -81,7 +81,6 @@ pub fn select_frames(
         return candidates;
     }
     // Centred marker positions per candidate (NaN where missing).
-    let nm = map.pairs.len();
     let desc: Vec<Vec<Vec3>> = candidates
         .iter()
         .map(|&f| {
@@ -95,8 +94,8 @@ pub fn select_frames(
         .collect();
     let dist = |a: usize, b: usize| {
         let (mut s, mut n) = (0.0, 0usize);
-        for m in 0..nm {
-            let d = desc[a][m] - desc[b][m];
+        for (pa, pb) in desc[a].iter().zip(&desc[b]) {
+            let d = pa - pb;
             if d.x.is_finite() {
                 s += d.norm_squared();
                 n += 1;
