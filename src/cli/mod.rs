@@ -22,6 +22,7 @@ mod names;
 mod pose;
 mod retarget;
 mod solve;
+mod subject;
 mod synth;
 mod trial_arg;
 

@@ -207,6 +207,9 @@ pub fn run(args: RetargetArgs) -> Result<ExitCode> {
     let mut summary = summarize(&source, &input, &r.solution, &r.map, notes);
     summary.lab_frame = Some(r.lab);
     summary.retarget = Some(serde_json::to_value(&report)?);
+    summary.calibration = Some(anatomik::report::CalibrationSummary::skeleton(
+        report.scales.iter().map(|s| (s.link.clone(), s.scale)),
+    ));
     let out = write_trial_outputs_with(
         &args.out,
         &stem,

@@ -12,6 +12,7 @@ pub mod detect;
 pub mod functional;
 pub mod keypoints;
 mod lab;
+mod label_swaps;
 mod markerset;
 mod observation;
 pub mod opensim;
@@ -21,8 +22,9 @@ pub mod synthetic;
 mod trial;
 
 pub use calibration::{
-    Calibration, CalibrationError, CalibrationOptions, CalibrationReport, FunctionalTrial,
-    MarkerFit, SegmentScale, average_frames, calibrate, calibrate_functional, scale_model,
+    Calibration, CalibrationError, CalibrationOptions, CalibrationReport, CalibrationSource,
+    FunctionalTrial, JointCentreFit, MarkerFit, MotionOptions, SegmentScale, average_frames,
+    calibrate, calibrate_functional, calibrate_motion, scale_model,
 };
 pub use camera::{camera_in_world, triangulate};
 pub use detect::{Detection, detect_markerset};
@@ -31,6 +33,7 @@ pub use keypoints::{
     KeypointSet, KeypointSetError, KeypointTrial, Landmarks, MixedMarkers, solve_keypoints,
 };
 pub use lab::{LabDecidedBy, LabRotation, LabToWorld, lab_to_world};
+pub use label_swaps::{LabelSwap, SWAP_JUMP, SWAP_STAY, detect_label_swaps};
 pub use markerset::{
     MappedMarker, MarkerMap, MarkerSet, MarkerSetEntry, MarkerSetError, MarkerSetFile,
     MarkerSetHeader, Measurement,

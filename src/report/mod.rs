@@ -8,6 +8,7 @@ pub mod gait;
 mod html;
 mod outputs;
 pub mod plots;
+pub mod quality;
 mod study;
 mod summary;
 
@@ -20,4 +21,7 @@ pub use outputs::{
     TrialOutputOptions, TrialOutputs, write_trial_outputs, write_trial_outputs_with,
 };
 pub use study::{Study, StudyMarker, StudyPair, study, study_html};
-pub use summary::{CameraErrors, PathOrigin, SetupPaths, TrialSummary, camera_errors, summarize};
+pub use summary::{
+    CalibrationSummary, CameraErrors, PathOrigin, SetupPaths, TrialSummary, camera_errors,
+    summarize,
+};
