@@ -126,20 +126,22 @@ fn batch_solves_good_trials_reports_bad_ones_and_a_second_run_does_no_work() {
     assert_eq!(paths, sorted, "rows are ordered by path");
     assert_eq!(paths.len(), 6);
     // Measured mean RMS (mm) and solved share (%): the bundled anatomical walk with the
-    // anatomical and the hinge model, the gait-pig trial with its folder's marker weight (114 of
-    // 142 frames have enough markers), each calibrated from its motion (issue #11; uncalibrated
+    // anatomical and the hinge model, the gait-pig trial with its folder's marker weight (all 142
+    // frames have enough markers since issue 12 maps SACR; 114 before), each calibrated from its motion (issue #11; uncalibrated
     // they were 1.538, 9.388 and 41.46 mm). Each RMS within 2 %; the table's quality column says
-    // why the PiG fit is poor: 28 frames unsolved, and both subtalar angles on their bounds
+    // why the PiG fit is poor: both subtalar angles on their bounds
     // (the trial has no heel markers).
     for (good, rms_mm, solved_pct, quality, reasons) in [
         ("synthetic/walk_anatomical.trc", 1.547, 100.0, "good", ""),
         ("hinge/walk_anatomical.trc", 7.327, 100.0, "good", ""),
         (
+            // Issue 12 maps SACR, the pelvis's third marker while RASI and LASI are missing:
+            // every frame solved (before: 28 unsolved, 9.200 mm).
             "pig/gait-pig.c3d",
-            9.200,
-            80.28,
+            8.952,
+            100.0,
             "poor",
-            "on_bound,on_bound,unsolved",
+            "on_bound,on_bound",
         ),
     ] {
         let row = by_path(good);
@@ -188,7 +190,7 @@ fn batch_solves_good_trials_reports_bad_ones_and_a_second_run_does_no_work() {
         "path,status,error,model,frames,solved,solved_pct,mean_rms_mm,max_rms_mm,seconds,calibration,quality,quality_reasons"
     ));
     assert!(
-        stderr.contains("quality poor (on_bound, on_bound, unsolved)"),
+        stderr.contains("quality poor (on_bound, on_bound)"),
         "the console table shows the verdict: {stderr}"
     );
     assert_eq!(csv.lines().count(), 7);
@@ -451,7 +453,8 @@ fn folder_settings_merge_from_the_root_down_and_statics_are_not_trials() {
         assert_eq!(cal["frame_indices"], serde_json::json!([100, 200]), "{cal}");
         assert_eq!(cal["frames"], 100, "{cal}");
         assert!(cal["rms_mm"].as_f64().unwrap() > 0.0, "{cal}");
-        assert_eq!(cal["scales"].as_object().unwrap().len(), 11, "{cal}");
+        // One per link of the whole-body figure (issue 12: 25 links; the lower body had 11).
+        assert_eq!(cal["scales"].as_object().unwrap().len(), 25, "{cal}");
     }
 
     // A static trial that cannot be read fails its trials with the reason; failures are

@@ -85,7 +85,7 @@ fn issue_0011_subject01_walk_calibrated_from_the_walk_meets_the_bar() {
     let frames = frames_between(&walk.time, 0.4, 1.6);
     let set = MarkerSet::gait2354();
     let cal = calibrate_motion(
-        &builtin("anatomical"),
+        &builtin("anatomical-lower"),
         &walk,
         &set,
         &walk.up_axis.world_from_lab(),
@@ -121,7 +121,7 @@ fn issue_0011_subject01_walk_calibrated_from_the_walk_meets_the_bar() {
     )
     .unwrap();
     let stat = anatomik::ik::calibrate(
-        &builtin("anatomical"),
+        &builtin("anatomical-lower"),
         &st,
         &set,
         &st.up_axis.world_from_lab(),
@@ -165,7 +165,7 @@ fn issue_0011_subject01_walk_calibrated_from_the_walk_meets_the_bar() {
 /// reproduces that column), and the median is at most 15 mm.
 #[test]
 fn issue_0011_plug_in_gait_walks_beat_both_figures_of_the_table() {
-    let file = builtin("anatomical");
+    let file = builtin("anatomical-lower");
     let set = MarkerSet::plug_in_gait();
     // (trial, uncalibrated, calibrated on frame 0, measured now), mm over frames 0..150.
     let table = [
@@ -257,7 +257,7 @@ fn known_scales(file: &ModelFile) -> HashMap<String, Real> {
 /// angle, the toes' included, within 0.1° of the truth model's own solve.
 #[test]
 fn issue_0011_synthetic_scaled_figure_is_recovered_from_its_motion() {
-    for name in ["anatomical", "hinge"] {
+    for name in ["anatomical-lower", "hinge-lower"] {
         let file = builtin(name);
         let scales = known_scales(&file);
         let mut truth = scale_model(&file, &scales);
@@ -385,7 +385,7 @@ fn issue_0011_a_label_swap_neither_pulls_the_calibration_nor_goes_unreported() {
     let Some(traj) = read_c3d_data("c3dorg_s00_Vicon_pyCGM2_CGM24_Walking01.c3d") else {
         return;
     };
-    let file = builtin("anatomical");
+    let file = builtin("anatomical-lower");
     let set = MarkerSet::plug_in_gait();
     let n = traj.num_samples();
     let lab = traj.up_axis.world_from_lab();
@@ -479,7 +479,7 @@ fn issue_0011_quality_verdict_names_the_reasons_and_what_to_try() {
     };
     let set = MarkerSet::plug_in_gait();
     let n = traj.num_samples().min(150);
-    let generic = Figure::builtin("anatomical").unwrap();
+    let generic = Figure::builtin("anatomical-lower").unwrap();
     let sol = solve(&generic, &traj, &set, 0..n);
     let q = assess(&sol, &[], false);
     println!("uncalibrated: {}", q.line());
@@ -496,7 +496,7 @@ fn issue_0011_quality_verdict_names_the_reasons_and_what_to_try() {
     );
     assert!(q.line().contains("RTIB"), "{}", q.line());
     let cal = calibrate_motion(
-        &builtin("anatomical"),
+        &builtin("anatomical-lower"),
         &traj,
         &set,
         &traj.up_axis.world_from_lab(),
@@ -566,7 +566,7 @@ fn issue_0011_motion_calibration_jacobian_matches_finite_differences() {
         "/datasets/synthetic/walk_anatomical.trc"
     );
     let (traj, _) = read_trc(path.as_ref(), &TrcReadOptions::default()).unwrap();
-    for name in ["anatomical", "hinge"] {
+    for name in ["anatomical-lower", "hinge-lower"] {
         let file = builtin(name);
         let (fig, _) = file.build(name).unwrap();
         let mut setup = motion_calibration_setup(

@@ -236,12 +236,14 @@ fn compare_runs_on_a_plug_in_gait_trial() {
     let Some(trial) = crate::require_data!("c3d/c3dorg_s03_gait-pig.c3d") else {
         return;
     };
-    // Uncalibrated generic models: hinge 40.85 mm, anatomical 41.04 mm (measured), each within
-    // 2 %; 114 of 142 frames have enough markers. Calibrated from the motion (issue #11), each
-    // on its own on the same 31 frames: hinge 10.23 mm, anatomical 9.02 mm.
+    // Uncalibrated generic models: hinge 40.63 mm, anatomical 41.02 mm (measured), each within
+    // 2 %; all 142 frames have enough markers since issue 12 maps SACR (the pelvis's third
+    // marker while RASI and LASI are missing; before: 114 frames, 40.85 and 41.04 mm).
+    // Calibrated from the motion (issue #11), each on its own on the same 40 frames: hinge
+    // 10.02 mm, anatomical 8.78 mm (10.23 and 9.02 on 31 frames before SACR was mapped).
     for (flags, measured, calibrated) in [
-        (&["--calibrate", "none"][..], [40.85, 41.04], false),
-        (&[][..], [10.23, 9.02], true),
+        (&["--calibrate", "none"][..], [40.63, 41.02], false),
+        (&[][..], [10.02, 8.78], true),
     ] {
         let (c, out) = compare_pig(&trial, "compare-pig", flags);
         let models = c["models"].as_array().unwrap();
@@ -250,10 +252,10 @@ fn compare_runs_on_a_plug_in_gait_trial() {
         for (m, measured) in models.iter().zip(measured) {
             let rms = m["mean_rms_mm"].as_f64().unwrap();
             assert!((rms - measured).abs() <= 0.02 * measured, "{m}");
-            assert_eq!(m["solved"].as_u64().unwrap(), 114);
+            assert_eq!(m["solved"].as_u64().unwrap(), 142);
             // The marker set has 16 labels; this trial lacks some of them.
             assert!(m["markers"].as_object().unwrap().len() >= 10, "{m}");
-            // 28 of 142 frames unsolved: a poor fit, and the verdict says why.
+            // A poor fit, and the verdict says why.
             assert_eq!(m["quality"]["verdict"], "poor", "{m}");
             let kinds: Vec<&str> = m["quality"]["reasons"]
                 .as_array()
@@ -261,10 +263,14 @@ fn compare_runs_on_a_plug_in_gait_trial() {
                 .iter()
                 .map(|r| r["kind"].as_str().unwrap())
                 .collect();
-            assert!(kinds.contains(&"unsolved"), "{kinds:?}");
+            // Calibrated: the subtalar bounds; uncalibrated, the RMS too.
+            assert!(!kinds.is_empty(), "{kinds:?}");
+            if calibrated {
+                assert!(kinds.contains(&"on_bound"), "{kinds:?}");
+            }
         }
         let d = &c["comparisons"][0]["rms_difference"];
-        assert_eq!(d["n"].as_u64().unwrap(), 114);
+        assert_eq!(d["n"].as_u64().unwrap(), 142);
         // The difference is the paired mean of the per-frame differences, so it equals the
         // difference of the means over the same frames.
         let diff = d["mean"].as_f64().unwrap();
@@ -280,12 +286,12 @@ fn compare_runs_on_a_plug_in_gait_trial() {
         if calibrated {
             assert!(
                 summary.contains(
-                    "each calibrated on its own from the motion trial, on the same 31 frames"
+                    "each calibrated on its own from the motion trial, on the same 40 frames"
                 ),
                 "{summary}"
             );
             // Each model's calibrated model and the same frames in both summaries.
-            let frames: Vec<serde_json::Value> = ["hinge", "anatomical"]
+            let frames: Vec<serde_json::Value> = ["hinge-lower", "anatomical-lower"]
                 .iter()
                 .map(|m| {
                     assert!(

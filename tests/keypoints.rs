@@ -85,7 +85,8 @@ fn angle_rms(
 }
 
 fn synthetic() -> (Figure, SyntheticTrial) {
-    let fig = Figure::builtin("anatomical").unwrap();
+    // The legs-and-pelvis keypoint set: the lower-body figure, as measured (issue 12).
+    let fig = Figure::builtin("anatomical-lower").unwrap();
     let truth = synthesize(
         &fig,
         &SynthOptions {
@@ -273,7 +274,7 @@ mod pose2sim {
     /// The direct fit of the demo (anatomical model, built-in openpose set, default options,
     /// two rounds of landmark calibration).
     pub(super) fn direct_fit(d: &Demo) -> (KeypointTrial, Landmarks, anatomik::ik::TrialSolution) {
-        let fig = Figure::builtin("anatomical").unwrap();
+        let fig = Figure::builtin("anatomical-lower").unwrap();
         let lm = KeypointSet::builtin("openpose")
             .unwrap()
             .landmarks(&fig)

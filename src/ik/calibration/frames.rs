@@ -44,6 +44,7 @@ use super::super::markerset::MarkerMap;
 ///     entries: vec![("A".into(), "RASI".into(), 1.0), ("B".into(), "LASI".into(), 1.0)],
 ///     fixed: vec![],
 ///     measurements: vec![],
+///     partial_models: false,
 /// };
 /// let map = set.resolve(&fig, &traj.labels, "test").unwrap();
 /// let picked = select_frames(&traj, &map, 0..100, 3, 0.8);
