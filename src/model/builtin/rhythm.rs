@@ -113,7 +113,7 @@ mod tests {
         let e0 = SETTING_PHASE_DEG;
         let h = 1e-7;
         assert!((ramp(e0 + h) - ramp(e0 - h)) / (2.0 * h) - 1.0 < 1e-6);
-        assert!(ramp(-17.0) == ramp(17.0));
+        assert!((ramp(-17.0) - ramp(17.0)).abs() < 1e-15);
         assert!(ramp(0.0).abs() < 1e-15);
     }
 
