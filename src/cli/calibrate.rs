@@ -26,8 +26,9 @@ pub struct CalibrateArgs {
     /// [default: with --setup, the setup's model_file with its marker_set_file; else anatomical].
     #[arg(long)]
     model: Option<String>,
-    /// Marker set: a TOML file, `plug-in-gait`, `gait2354`, or `identity` (trial labels = model
-    /// marker names) [default: identity].
+    /// Marker set: a TOML file, `plug-in-gait`, `gait2354`, `joint-centres`, `identity` (trial
+    /// labels = model marker names), or `auto` (chosen from the static trial's labels)
+    /// [default: auto; identity with --setup].
     #[arg(long)]
     markerset: Option<String>,
     /// An OpenSim Scale tool setup (XML): its generic model and marker set, mass and height,
@@ -160,7 +161,11 @@ pub fn calibrate_plan(
     let set = match plan.set {
         Some(s) => s,
         None => {
-            loaded = load_markerset(plan.markerset, &fig, "--markerset")?;
+            let (s, note) = load_markerset(plan.markerset, &fig, Some(&traj), "--markerset")?;
+            if let Some(note) = note {
+                errln!("note: {name}: {note}");
+            }
+            loaded = s;
             &loaded
         }
     };
@@ -196,7 +201,7 @@ pub fn calibrate_plan(
     }
     // Is the static window static? The markers the set maps, by label.
     let labels: Vec<String> = set
-        .resolve(&fig, &traj.labels, plan.markerset)
+        .resolve_trial(&fig, &traj, plan.markerset)
         .map(|m| m.pairs.iter().map(|p| p.label.clone()).collect())
         .unwrap_or_default();
     let check = static_check(&traj, frames.clone(), &labels, plan.max_movement);
@@ -307,9 +312,10 @@ fn from_setup(args: &CalibrateArgs, path: &Path) -> Result<FromSetup> {
     let (fig, _) = file
         .build(&source)
         .with_context(|| format!("loading model {source}"))?;
-    let set = load_markerset(
+    let (set, _) = load_markerset(
         args.markerset.as_deref().unwrap_or("identity"),
         &fig,
+        None,
         "--markerset",
     )?;
     let marker_file = |f: Option<&String>| f.map(|m| setup.resolve(m));
@@ -382,7 +388,7 @@ pub fn run(args: CalibrateArgs) -> Result<ExitCode> {
         ),
     };
     let model = args.model.clone().unwrap_or_else(|| "anatomical".into());
-    let markerset = args.markerset.clone().unwrap_or_else(|| "identity".into());
+    let markerset = args.markerset.clone().unwrap_or_else(|| "auto".into());
     let window = from.as_ref().and_then(|f| f.window);
     let plan = CalibrationPlan {
         static_trial: &static_trial,

@@ -41,8 +41,9 @@ pub struct CompareArgs {
     /// the baseline the others are compared with.
     #[arg(long, value_delimiter = ',', default_value = "hinge,anatomical")]
     models: Vec<String>,
-    /// Marker set: a TOML file, `plug-in-gait`, or `identity` (trial labels = model marker names).
-    #[arg(long, default_value = "identity")]
+    /// Marker set: a TOML file, `plug-in-gait`, `gait2354`, `joint-centres`, `identity` (trial
+    /// labels = model marker names), or `auto` (chosen from the trial's labels).
+    #[arg(long, default_value = "auto")]
     markerset: String,
     /// Start time (s), inclusive.
     #[arg(long, value_name = "S", allow_negative_numbers = true)]
@@ -265,15 +266,20 @@ fn retarget_with(
     })
 }
 
-/// The plan's marker set for a model, with its weight overrides.
-fn plan_markerset(plan: &TrialPlan, fig: &Figure) -> Result<anatomik::ik::MarkerSet> {
-    let mut set = load_markerset(&plan.markerset, fig, "--markerset")?;
+/// The plan's marker set for a model, with its weight overrides, and the detection's note
+/// (`auto`: chosen from the trial's labels).
+fn plan_markerset(
+    plan: &TrialPlan,
+    fig: &Figure,
+    traj: &anatomik::io::MarkerTrajectories,
+) -> Result<(anatomik::ik::MarkerSet, Option<String>)> {
+    let (mut set, note) = load_markerset(&plan.markerset, fig, Some(traj), "--markerset")?;
     for (label, _, w) in set.entries.iter_mut() {
         if let Some(v) = plan.weights.get(label.as_str()) {
             *w = *v;
         }
     }
-    Ok(set)
+    Ok((set, note))
 }
 
 /// Solves a read trial with one model, fitted to the subject first as the plan says; a
@@ -289,7 +295,7 @@ pub fn solve_with(
         return retarget_with(model_arg, plan, read, sk, progress);
     }
     let m = load_model(model_arg, "--model")?;
-    let set = plan_markerset(plan, &m.figure)?;
+    let (set, set_note) = plan_markerset(plan, &m.figure, &read.traj)?;
     let lab = lab_to_world(&m.figure, read.traj.up_axis, plan.up.map(Into::into));
     let request = SubjectRequest {
         mode: plan.calibrate,
@@ -315,7 +321,7 @@ pub fn solve_with(
     )?;
     let figure = subject.figure;
     let trial = plan.trial.display().to_string();
-    let map = set.resolve(&figure, &read.traj.labels, &plan.markerset)?;
+    let map = set.resolve_trial(&figure, &read.traj, &plan.markerset)?;
     let solution = solve_trial(
         &figure,
         &read.traj,
@@ -336,6 +342,7 @@ pub fn solve_with(
         .collect();
     notes.extend(read.notes.iter().cloned());
     let mut summary = summarize(&m.source, &trial, &solution, &map, notes);
+    summary.markerset = Some(set_note.unwrap_or_else(|| plan.markerset.clone()));
     summary.calibration = Some(subject.summary);
     judge(
         &mut summary,
@@ -397,7 +404,7 @@ fn shared_calibration_frames(
 ) -> Option<Vec<usize>> {
     let (file, _, _) = super::model_arg::load_model_file(model, "--models").ok()?;
     let (fig, _) = file.build(model).ok()?;
-    let set = plan_markerset(plan, &fig).ok()?;
+    let (set, _) = plan_markerset(plan, &fig, &read.traj).ok()?;
     anatomik::ik::calibration::motion_frames(
         &file,
         &read.traj,

@@ -225,6 +225,15 @@ fn print_link(
                             fig.coordinates()[coordinate.index()].name
                         )
                     }
+                    Driver::Elevation { source, law, .. } => {
+                        let src = &fig.elevation_sources()[*source as usize];
+                        format!(
+                            "secondary, {} in the elevation of {}{}",
+                            law.kind_name(),
+                            fig.motions()[src.motion.index()].name,
+                            if m.hidden { " (hidden)" } else { "" }
+                        )
+                    }
                 };
                 format!("{g}; {d}")
             }

@@ -8,6 +8,7 @@
 
 pub mod calibration;
 pub mod camera;
+pub mod detect;
 pub mod functional;
 pub mod keypoints;
 mod lab;
@@ -26,6 +27,7 @@ pub use calibration::{
     calibrate, calibrate_functional, calibrate_motion, scale_model,
 };
 pub use camera::{camera_in_world, triangulate};
+pub use detect::{Detection, detect_markerset};
 pub use functional::{FunctionalCentre, functional_joint_centre};
 pub use keypoints::{
     KeypointSet, KeypointSetError, KeypointTrial, Landmarks, MixedMarkers, solve_keypoints,

@@ -124,6 +124,7 @@ pub fn scale_plan(
                         entries: base.entries.clone(),
                         fixed: Vec::new(),
                         measurements: Vec::new(),
+                        partial_models: base.partial_models,
                     };
                     for m in ms.measurements.iter().filter(|m| m.apply) {
                         let mut links = Vec::new();
