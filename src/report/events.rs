@@ -98,6 +98,14 @@ pub struct GaitMarkers {
     pub heel: [Option<usize>; 2],
     /// Toe of the left and right foot.
     pub toe: [Option<usize>; 2],
+    /// Whether `heel` of the left and right foot is the ankle standing in for a missing heel
+    /// (the foot strike is then found by the height alone: see [`zeni_events`]).
+    pub heel_is_ankle: [bool; 2],
+    /// Whether `toe` of the left and right foot is a toe-tip marker (`R.Toe.Tip` of gait2354)
+    /// rather than one on the forefoot (Plug-in Gait's `RTOE` on the second metatarsal head):
+    /// a tip leaves the floor as the foot does, a forefoot marker starts rising at heel-off
+    /// (see [`zeni_events`]).
+    pub toe_is_tip: [bool; 2],
 }
 
 /// A label without its subject prefix (`A22:RHEE` → `RHEE`), upper case, split into a side
@@ -135,6 +143,7 @@ impl GaitMarkers {
     /// let m = GaitMarkers::find(&labels, &[]).unwrap();
     /// assert_eq!(m.pelvis, [0, 1, 2]);
     /// assert_eq!(m.heel, [Some(3), Some(5)]); // the right ankle stands in for the heel
+    /// assert_eq!(m.heel_is_ankle, [false, true]);
     /// assert_eq!(m.toe, [Some(4), Some(6)]);
     /// ```
     pub fn find(labels: &[String], kinds: &[PointKind]) -> Option<GaitMarkers> {
@@ -187,14 +196,22 @@ impl GaitMarkers {
                 }
             }
         }
+        let heel_is_ankle = [
+            heel[0].is_none() && ankle[0].is_some(),
+            heel[1].is_none() && ankle[1].is_some(),
+        ];
         let heel = [heel[0].or(ankle[0]), heel[1].or(ankle[1])];
         let toe = [toe[0].1, toe[1].1];
+        let toe_is_tip =
+            toe.map(|t| t.is_some_and(|i| side_and_body(&labels[i]).1.contains("TIP")));
         let usable = (0..2).any(|k| heel[k].is_some() || toe[k].is_some());
         (pelvis.len() >= 2 && usable).then_some(GaitMarkers {
             pelvis,
             anterior,
             heel,
             toe,
+            heel_is_ankle,
+            toe_is_tip,
         })
     }
 }
@@ -259,10 +276,16 @@ pub fn zeni_events(
                 .map(|f| world(f, point).map_or(Real::NAN, |p| p.y))
                 .collect();
             let stance = ((STANCE_WINDOW_S * traj.rate_hz).round() as usize).max(1);
+            let velocity = central_differences(&height);
             for i in maxima(&s, w) {
                 let i = match kind {
-                    EventKind::FootStrike => refine_strike(&height, i, stance),
-                    EventKind::FootOff => refine_off(&height, i, stance),
+                    EventKind::FootStrike => {
+                        refine_strike(&height, &velocity, i, stance, !markers.heel_is_ankle[k])
+                    }
+                    EventKind::FootOff => {
+                        let by_speed = (!markers.toe_is_tip[k]).then_some(w);
+                        refine_off(&height, &velocity, i, stance, by_speed)
+                    }
                 };
                 let sample = frames.start + i;
                 out.push(GaitEvent {
@@ -314,15 +337,51 @@ fn forward_direction(
 const STANCE_WINDOW_S: Real = 0.4;
 /// A heel within this of its stance level (m) is down: the foot strike.
 const STRIKE_HEIGHT_M: Real = 0.003;
-/// A toe this far above its stance level (m) has left the ground: the foot off.
+/// …and its downward speed has fallen to this share of its peak in the approach: the heel
+/// has stopped (O'Connor et al. 2007, *Gait & Posture* 25:469, time the strike by the foot's
+/// vertical velocity; chosen on the force-plate contacts of the corpus, docs/guide.md § Gait
+/// events: 0.1–0.3 give the same frames there, 0.05 moves two strikes a frame early).
+const STRIKE_SPEED_SHARE: Real = 0.2;
+/// A toe this far above its stance level (m) has left the ground: the foot off…
 const OFF_HEIGHT_M: Real = 0.010;
+/// …when it also rises at this share of its peak upward speed in early swing (the toe's
+/// steep rise, O'Connor et al. 2007's foot-off peak of vertical velocity, reached at the
+/// force-plate foot offs of the corpus at 0.8–1.0 of the peak; 0.7 is the share that fits
+/// those best, docs/guide.md § Gait events).
+const OFF_SPEED_SHARE: Real = 0.7;
+
+/// The per-sample rate of change of `x` (units per sample): central differences inside,
+/// one-sided at the two ends (NumPy's `gradient`); NaN where a neighbour is missing.
+pub(crate) fn central_differences(x: &[Real]) -> Vec<Real> {
+    let n = x.len();
+    (0..n)
+        .map(|j| match (j.checked_sub(1), j + 1 < n) {
+            _ if n < 2 => Real::NAN,
+            (Some(a), true) => (x[j + 1] - x[a]) / 2.0,
+            (None, _) => x[1] - x[0],
+            (Some(a), false) => x[j] - x[a],
+        })
+        .collect()
+}
 
 /// The foot strike near Zeni's candidate `i`: the first sample from `i` on where the heel is
 /// within [`STRIKE_HEIGHT_M`] of its lowest point in the next `window` samples (the stance
-/// level). Zeni's maximum comes a few frames before contact (−5 frames at 100 Hz on the
-/// Plug-in Gait trials, docs/guide.md § Events); `i` itself when the height is missing.
-fn refine_strike(height: &[Real], i: usize, window: usize) -> usize {
+/// level) and, when `by_speed` (a heel marker, not the ankle standing in), its downward
+/// speed (`velocity`, per sample) is at most [`STRIKE_SPEED_SHARE`] of its peak over those
+/// samples. Zeni's maximum comes a few frames before contact (−5 frames at 100 Hz on the
+/// Plug-in Gait trials, docs/guide.md § Gait events). Without such a sample the height alone
+/// decides; `i` itself when the height is missing.
+fn refine_strike(
+    height: &[Real],
+    velocity: &[Real],
+    i: usize,
+    window: usize,
+    by_speed: bool,
+) -> usize {
     let end = (i + window).min(height.len());
+    if i >= end {
+        return i;
+    }
     let level = height[i..end]
         .iter()
         .copied()
@@ -331,15 +390,34 @@ fn refine_strike(height: &[Real], i: usize, window: usize) -> usize {
     if !level.is_finite() {
         return i;
     }
-    (i..end)
-        .find(|&j| height[j] <= level + STRIKE_HEIGHT_M)
-        .unwrap_or(i)
+    let down = |j: usize| height[j] <= level + STRIKE_HEIGHT_M;
+    let peak = velocity[i..end]
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite())
+        .fold(Real::INFINITY, Real::min);
+    if by_speed
+        && peak < 0.0
+        && let Some(j) = (i..end).find(|&j| down(j) && velocity[j] >= STRIKE_SPEED_SHARE * peak)
+    {
+        return j;
+    }
+    (i..end).find(|&j| down(j)).unwrap_or(i)
 }
 
 /// The foot off near Zeni's candidate `i`: from the toe's lowest point in the `window`
-/// samples up to `i` (its stance level), the first sample where it is [`OFF_HEIGHT_M`] above
-/// it; `i` when there is none.
-fn refine_off(height: &[Real], i: usize, window: usize) -> usize {
+/// samples up to `i` (its stance level), with `by_speed = Some(after)` (a forefoot marker)
+/// the first sample up to `after` samples past `i` where it is [`OFF_HEIGHT_M`] above it and
+/// rises (`velocity`, per sample) at least at [`OFF_SPEED_SHARE`] of its peak upward speed
+/// over those samples; else (a toe tip, or no such sample) the first where it is
+/// [`OFF_HEIGHT_M`] above it up to `i`; `i` when there is none.
+fn refine_off(
+    height: &[Real],
+    velocity: &[Real],
+    i: usize,
+    window: usize,
+    by_speed: Option<usize>,
+) -> usize {
     let start = i.saturating_sub(window);
     let Some((low, level)) = (start..=i.min(height.len().saturating_sub(1)))
         .filter(|&j| height[j].is_finite())
@@ -348,9 +426,22 @@ fn refine_off(height: &[Real], i: usize, window: usize) -> usize {
     else {
         return i;
     };
-    (low..=i)
-        .find(|&j| height[j] > level + OFF_HEIGHT_M)
-        .unwrap_or(i)
+    let up = |j: usize| height[j] > level + OFF_HEIGHT_M;
+    if let Some(after) = by_speed {
+        let end = (i + after + 1).min(height.len());
+        let peak = velocity[low..end]
+            .iter()
+            .copied()
+            .filter(|v| v.is_finite())
+            .fold(Real::NEG_INFINITY, Real::max);
+        if peak > 0.0
+            && let Some(j) =
+                (low..end).find(|&j| up(j) && velocity[j] >= OFF_SPEED_SHARE * peak)
+        {
+            return j;
+        }
+    }
+    (low..=i).find(|&j| up(j)).unwrap_or(i)
 }
 
 /// Indices of the maxima of `s` over ±`w` samples, above the mean of its finite values, with
