@@ -106,7 +106,7 @@ pub fn analyse(
         used.extend(names(&markers.heel.iter().flatten().copied().collect::<Vec<_>>()));
         used.extend(names(&markers.toe.iter().flatten().copied().collect::<Vec<_>>()));
         Some(GaitSummary {
-            method: "Zeni et al. 2008 (heel and toe relative to the pelvis along the walking direction), refined by the foot's stance level",
+            method: "Zeni et al. 2008 (heel and toe relative to the pelvis along the walking direction), refined by the foot's stance level and vertical speed",
             markers: used,
             events,
             cycles,

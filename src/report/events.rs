@@ -5,14 +5,22 @@
 //! - **Foot strike**: a maximum of the heel's position along the walking direction relative to
 //!   the pelvis (the centroid of the pelvis markers present in every frame), Zeni's candidate,
 //!   then the first sample where the heel is within 3 mm of its stance level (its lowest point
-//!   in the next 0.4 s); the ankle marker stands in for a missing heel (Plug-in Gait trials
-//!   without `LHEE`/`RHEE`).
-//! - **Foot off**: a minimum of the toe's position relative to the pelvis, then the first
-//!   sample, from the toe's lowest point in the 0.4 s before, where it is 10 mm above it.
+//!   in the next 0.4 s) *and* its downward speed has fallen to a fifth of its peak there (the
+//!   heel has stopped: O'Connor et al. 2007 time the strike by the foot's vertical velocity).
+//!   The ankle marker stands in for a missing heel (Plug-in Gait trials without
+//!   `LHEE`/`RHEE`), by the height alone: it is still coming down as the foot rolls flat.
+//! - **Foot off**: a minimum of the toe's position relative to the pelvis, then, from the
+//!   toe's lowest point in the 0.4 s before, the first sample where it is 10 mm above it *and*
+//!   rises at 0.7 of its peak upward speed of early swing (up to 0.25 s past the candidate). A
+//!   forefoot marker (Plug-in Gait's `TOE` on the second metatarsal head) rises in two steps,
+//!   at heel-off and at the toe's lift-off: the height alone fires at the first, up to 6
+//!   frames early on the CGM 2.4 trial's force-plate foot off. A toe-tip marker (`R.Toe.Tip`
+//!   of gait2354) leaves the floor with the foot: the height alone.
 //!
-//! The height refinement moves Zeni's foot strikes by +4 frames on average on the Plug-in Gait
-//! trials, where the plain method is 5–6 frames early against the stored events
-//! (`tests/regression/issue_0016_events.rs`, docs/guide.md § Events).
+//! The two speed shares were chosen on the 16 force-plate contacts of the corpus C3D files
+//! (`tests/regression/issue_0016_events.rs`: all within 2.2 samples, mean 0.7) and hold on
+//! the events those files store (docs/guide.md § Gait events). Zeni's plain maxima are 5–6
+//! frames early for the foot strikes of the Plug-in Gait trials.
 //!
 //! The walking direction is the pelvis' horizontal displacement over the trial when it is at
 //! least 0.3 m (overground walking), else (a treadmill, or data in a frame that moves with the
@@ -435,8 +443,7 @@ fn refine_off(
             .filter(|v| v.is_finite())
             .fold(Real::NEG_INFINITY, Real::max);
         if peak > 0.0
-            && let Some(j) =
-                (low..end).find(|&j| up(j) && velocity[j] >= OFF_SPEED_SHARE * peak)
+            && let Some(j) = (low..end).find(|&j| up(j) && velocity[j] >= OFF_SPEED_SHARE * peak)
         {
             return j;
         }
@@ -625,6 +632,49 @@ mod tests {
         gap[10] = Real::NAN;
         let n = normalise_cycle(&gap, &c);
         assert!(n[50].is_nan() && n[45].is_nan() && n[40].is_finite());
+    }
+
+    #[test]
+    fn foot_off_at_the_forefoot_toes_steep_rise_not_its_heel_off_rise() {
+        // A forefoot toe marker (m, one sample a frame): flat at 0 until 10, a first rise
+        // to 16 mm at heel-off (11–14), a plateau, then the steep rise of the swing from 18.
+        let mut z = vec![0.0; 40];
+        for (j, v) in z.iter_mut().enumerate().skip(11) {
+            *v = match j {
+                11..=14 => 0.004 * (j - 10) as Real,
+                15..=17 => 0.016,
+                _ => 0.016 + 0.012 * (j - 17) as Real,
+            };
+        }
+        let v = central_differences(&z);
+        // The height alone: 10 mm up at sample 13 (heel-off); with the speed: 18 (swing).
+        assert_eq!(refine_off(&z, &v, 20, 20, None), 13);
+        assert_eq!(refine_off(&z, &v, 20, 20, Some(10)), 18);
+        // A heel that lands fast and then settles: 1.5 mm above its level at sample 5 but
+        // still coming down at 4.5 mm a sample (of 10 at the peak); 0.5 mm at 6.
+        let h: Vec<Real> = (0..30)
+            .map(|j| match j {
+                0..=4 => 0.05 - 0.01 * j as Real,
+                5..=8 => 0.002 - 0.0005 * (j - 4) as Real,
+                _ => 0.0,
+            })
+            .collect();
+        let v = central_differences(&h);
+        assert_eq!(refine_strike(&h, &v, 0, 20, false), 5);
+        assert_eq!(refine_strike(&h, &v, 0, 20, true), 6);
+    }
+
+    #[test]
+    fn refinements_survive_missing_and_short_signals() {
+        let nan = vec![Real::NAN; 5];
+        let v = central_differences(&nan);
+        assert_eq!(refine_strike(&nan, &v, 2, 10, true), 2);
+        assert_eq!(refine_off(&nan, &v, 2, 10, Some(3)), 2);
+        assert_eq!(refine_strike(&[0.0], &[Real::NAN], 0, 1, true), 0);
+        assert_eq!(refine_off(&[0.0], &[Real::NAN], 0, 1, Some(1)), 0);
+        assert!(central_differences(&[]).is_empty());
+        assert!(central_differences(&[1.0])[0].is_nan());
+        assert_eq!(central_differences(&[0.0, 1.0, 4.0]), [1.0, 2.0, 3.0]);
     }
 
     #[test]

@@ -106,9 +106,11 @@ pub fn write_trial_outputs_with(
         .iter()
         .zip(&sol.secondary)
         .flat_map(|(q, s)| {
-            q.iter()
-                .copied()
-                .chain(extra.iter().map(|&k| s.get(k).copied().unwrap_or(Real::NAN)))
+            q.iter().copied().chain(
+                extra
+                    .iter()
+                    .map(|&k| s.get(k).copied().unwrap_or(Real::NAN)),
+            )
         })
         .collect();
     let names: Vec<String> = sol
