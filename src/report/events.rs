@@ -5,17 +5,19 @@
 //! - **Foot strike**: a maximum of the heel's position along the walking direction relative to
 //!   the pelvis (the centroid of the pelvis markers present in every frame), Zeni's candidate,
 //!   then the first sample where the heel is within 3 mm of its stance level (its lowest point
-//!   in the next 0.4 s) *and* its downward speed has fallen to a fifth of its peak there (the
-//!   heel has stopped: O'Connor et al. 2007 time the strike by the foot's vertical velocity).
-//!   The ankle marker stands in for a missing heel (Plug-in Gait trials without
-//!   `LHEE`/`RHEE`), by the height alone: it is still coming down as the foot rolls flat.
+//!   in the next 0.4 s) *and* its downward speed has fallen to a fifth of its peak there: the
+//!   heel has stopped (Zeni for the window, a vertical-speed threshold for the frame, after
+//!   O'Connor et al. 2007 and Bonci et al. 2022). The ankle marker stands in for a missing
+//!   heel (Plug-in Gait trials without `LHEE`/`RHEE`), by the height alone: it is still coming
+//!   down as the foot rolls flat.
 //! - **Foot off**: a minimum of the toe's position relative to the pelvis, then, from the
 //!   toe's lowest point in the 0.4 s before, the first sample where it is 10 mm above it *and*
-//!   rises at 0.7 of its peak upward speed of early swing (up to 0.25 s past the candidate). A
-//!   forefoot marker (Plug-in Gait's `TOE` on the second metatarsal head) rises in two steps,
-//!   at heel-off and at the toe's lift-off: the height alone fires at the first, up to 6
-//!   frames early on the CGM 2.4 trial's force-plate foot off. A toe-tip marker (`R.Toe.Tip`
-//!   of gait2354) leaves the floor with the foot: the height alone.
+//!   rises at 0.7 of its peak upward speed of early swing (up to 0.25 s past the candidate;
+//!   O'Connor et al. time the foot off by that peak). A forefoot marker (Plug-in Gait's `TOE`
+//!   on the second metatarsal head) rises in two steps, at heel-off and at the toe's
+//!   lift-off: the height alone fires at the first, up to 6 frames early on the CGM 2.4
+//!   trial's force-plate foot off. A toe-tip marker (`R.Toe.Tip` of gait2354) leaves the floor
+//!   with the foot: the height alone.
 //!
 //! The two speed shares were chosen on the 16 force-plate contacts of the corpus C3D files
 //! (`tests/regression/issue_0016_events.rs`: all within 2.2 samples, mean 0.7) and hold on
@@ -345,17 +347,21 @@ fn forward_direction(
 const STANCE_WINDOW_S: Real = 0.4;
 /// A heel within this of its stance level (m) is down: the foot strike.
 const STRIKE_HEIGHT_M: Real = 0.003;
-/// …and its downward speed has fallen to this share of its peak in the approach: the heel
-/// has stopped (O'Connor et al. 2007, *Gait & Posture* 25:469, time the strike by the foot's
-/// vertical velocity; chosen on the force-plate contacts of the corpus, docs/guide.md § Gait
-/// events: 0.1–0.3 give the same frames there, 0.05 moves two strikes a frame early).
+/// …and its downward speed has fallen to this share of its peak after Zeni's candidate: the
+/// heel has stopped. Zeni for the window, then a speed threshold for the frame, as Bonci et
+/// al. (2022, *Front. Bioeng. Biotechnol.* 10:868928) do, with the vertical speed that
+/// O'Connor et al.'s foot-velocity algorithm (2007, *Gait & Posture* 25:469) times events by;
+/// a share of the trial's own peak rather than mm/s, so that it holds at any walking speed.
+/// Chosen on the force-plate contacts of the corpus (docs/guide.md § Gait events): 0.1–0.3
+/// give the same frames there, 0.05 puts four strikes a frame later.
 const STRIKE_SPEED_SHARE: Real = 0.2;
 /// A toe this far above its stance level (m) has left the ground: the foot off…
 const OFF_HEIGHT_M: Real = 0.010;
-/// …when it also rises at this share of its peak upward speed in early swing (the toe's
-/// steep rise, O'Connor et al. 2007's foot-off peak of vertical velocity, reached at the
-/// force-plate foot offs of the corpus at 0.8–1.0 of the peak; 0.7 is the share that fits
-/// those best, docs/guide.md § Gait events).
+/// …when it also rises at this share of its peak upward speed in early swing: the toe's
+/// steep rise, which peaks just after the foot off (O'Connor et al.'s foot-off feature).
+/// Chosen on the force-plate contacts of the corpus (with the height-only strike rule): 0.5–0.7
+/// keep every contact within 2.2 samples, 0.7 with the smallest mean error (1.0 samples over
+/// the 16, against 1.2 at 0.5); 0.8 puts one foot off 3.5 samples away.
 const OFF_SPEED_SHARE: Real = 0.7;
 
 /// The per-sample rate of change of `x` (units per sample): central differences inside,
