@@ -5,14 +5,24 @@
 //! - **Foot strike**: a maximum of the heel's position along the walking direction relative to
 //!   the pelvis (the centroid of the pelvis markers present in every frame), Zeni's candidate,
 //!   then the first sample where the heel is within 3 mm of its stance level (its lowest point
-//!   in the next 0.4 s); the ankle marker stands in for a missing heel (Plug-in Gait trials
-//!   without `LHEE`/`RHEE`).
-//! - **Foot off**: a minimum of the toe's position relative to the pelvis, then the first
-//!   sample, from the toe's lowest point in the 0.4 s before, where it is 10 mm above it.
+//!   in the next 0.4 s) *and* its downward speed has fallen to a fifth of its peak there: the
+//!   heel has stopped (Zeni for the window, a vertical-speed threshold for the frame, after
+//!   O'Connor et al. 2007 and Bonci et al. 2022). The ankle marker stands in for a missing
+//!   heel (Plug-in Gait trials without `LHEE`/`RHEE`), by the height alone: it is still coming
+//!   down as the foot rolls flat.
+//! - **Foot off**: a minimum of the toe's position relative to the pelvis, then, from the
+//!   toe's lowest point in the 0.4 s before, the first sample where it is 10 mm above it *and*
+//!   rises at 0.7 of its peak upward speed of early swing (up to 0.25 s past the candidate;
+//!   O'Connor et al. time the foot off by that peak). A forefoot marker (Plug-in Gait's `TOE`
+//!   on the second metatarsal head) rises in two steps, at heel-off and at the toe's
+//!   lift-off: the height alone fires at the first, up to 6 frames early on the CGM 2.4
+//!   trial's force-plate foot off. A toe-tip marker (`R.Toe.Tip` of gait2354) leaves the floor
+//!   with the foot: the height alone.
 //!
-//! The height refinement moves Zeni's foot strikes by +4 frames on average on the Plug-in Gait
-//! trials, where the plain method is 5–6 frames early against the stored events
-//! (`tests/regression/issue_0016_events.rs`, docs/guide.md § Events).
+//! The two speed shares were chosen on the 16 force-plate contacts of the corpus C3D files
+//! (`tests/regression/issue_0016_events.rs`: all within 2.2 samples, mean 0.7) and hold on
+//! the events those files store (docs/guide.md § Gait events). Zeni's plain maxima are 5–6
+//! frames early for the foot strikes of the Plug-in Gait trials.
 //!
 //! The walking direction is the pelvis' horizontal displacement over the trial when it is at
 //! least 0.3 m (overground walking), else (a treadmill, or data in a frame that moves with the
@@ -98,6 +108,14 @@ pub struct GaitMarkers {
     pub heel: [Option<usize>; 2],
     /// Toe of the left and right foot.
     pub toe: [Option<usize>; 2],
+    /// Whether `heel` of the left and right foot is the ankle standing in for a missing heel
+    /// (the foot strike is then found by the height alone: see [`zeni_events`]).
+    pub heel_is_ankle: [bool; 2],
+    /// Whether `toe` of the left and right foot is a toe-tip marker (`R.Toe.Tip` of gait2354)
+    /// rather than one on the forefoot (Plug-in Gait's `RTOE` on the second metatarsal head):
+    /// a tip leaves the floor as the foot does, a forefoot marker starts rising at heel-off
+    /// (see [`zeni_events`]).
+    pub toe_is_tip: [bool; 2],
 }
 
 /// A label without its subject prefix (`A22:RHEE` → `RHEE`), upper case, split into a side
@@ -135,6 +153,7 @@ impl GaitMarkers {
     /// let m = GaitMarkers::find(&labels, &[]).unwrap();
     /// assert_eq!(m.pelvis, [0, 1, 2]);
     /// assert_eq!(m.heel, [Some(3), Some(5)]); // the right ankle stands in for the heel
+    /// assert_eq!(m.heel_is_ankle, [false, true]);
     /// assert_eq!(m.toe, [Some(4), Some(6)]);
     /// ```
     pub fn find(labels: &[String], kinds: &[PointKind]) -> Option<GaitMarkers> {
@@ -187,14 +206,22 @@ impl GaitMarkers {
                 }
             }
         }
+        let heel_is_ankle = [
+            heel[0].is_none() && ankle[0].is_some(),
+            heel[1].is_none() && ankle[1].is_some(),
+        ];
         let heel = [heel[0].or(ankle[0]), heel[1].or(ankle[1])];
         let toe = [toe[0].1, toe[1].1];
+        let toe_is_tip =
+            toe.map(|t| t.is_some_and(|i| side_and_body(&labels[i]).1.contains("TIP")));
         let usable = (0..2).any(|k| heel[k].is_some() || toe[k].is_some());
         (pelvis.len() >= 2 && usable).then_some(GaitMarkers {
             pelvis,
             anterior,
             heel,
             toe,
+            heel_is_ankle,
+            toe_is_tip,
         })
     }
 }
@@ -259,10 +286,16 @@ pub fn zeni_events(
                 .map(|f| world(f, point).map_or(Real::NAN, |p| p.y))
                 .collect();
             let stance = ((STANCE_WINDOW_S * traj.rate_hz).round() as usize).max(1);
+            let velocity = central_differences(&height);
             for i in maxima(&s, w) {
                 let i = match kind {
-                    EventKind::FootStrike => refine_strike(&height, i, stance),
-                    EventKind::FootOff => refine_off(&height, i, stance),
+                    EventKind::FootStrike => {
+                        refine_strike(&height, &velocity, i, stance, !markers.heel_is_ankle[k])
+                    }
+                    EventKind::FootOff => {
+                        let by_speed = (!markers.toe_is_tip[k]).then_some(w);
+                        refine_off(&height, &velocity, i, stance, by_speed)
+                    }
                 };
                 let sample = frames.start + i;
                 out.push(GaitEvent {
@@ -314,15 +347,55 @@ fn forward_direction(
 const STANCE_WINDOW_S: Real = 0.4;
 /// A heel within this of its stance level (m) is down: the foot strike.
 const STRIKE_HEIGHT_M: Real = 0.003;
-/// A toe this far above its stance level (m) has left the ground: the foot off.
+/// …and its downward speed has fallen to this share of its peak after Zeni's candidate: the
+/// heel has stopped. Zeni for the window, then a speed threshold for the frame, as Bonci et
+/// al. (2022, *Front. Bioeng. Biotechnol.* 10:868928) do, with the vertical speed that
+/// O'Connor et al.'s foot-velocity algorithm (2007, *Gait & Posture* 25:469) times events by;
+/// a share of the trial's own peak rather than mm/s, so that it holds at any walking speed.
+/// Chosen on the force-plate contacts of the corpus (docs/guide.md § Gait events): 0.1–0.3
+/// give the same frames there, 0.05 puts four strikes a frame later.
+const STRIKE_SPEED_SHARE: Real = 0.2;
+/// A toe this far above its stance level (m) has left the ground: the foot off…
 const OFF_HEIGHT_M: Real = 0.010;
+/// …when it also rises at this share of its peak upward speed in early swing: the toe's
+/// steep rise, which peaks just after the foot off (O'Connor et al.'s foot-off feature).
+/// Chosen on the force-plate contacts of the corpus (with the height-only strike rule): 0.5–0.7
+/// keep every contact within 2.2 samples, 0.7 with the smallest mean error (1.0 samples over
+/// the 16, against 1.2 at 0.5); 0.8 puts one foot off 3.5 samples away.
+const OFF_SPEED_SHARE: Real = 0.7;
+
+/// The per-sample rate of change of `x` (units per sample): central differences inside,
+/// one-sided at the two ends (NumPy's `gradient`); NaN where a neighbour is missing.
+pub(crate) fn central_differences(x: &[Real]) -> Vec<Real> {
+    let n = x.len();
+    (0..n)
+        .map(|j| match (j.checked_sub(1), j + 1 < n) {
+            _ if n < 2 => Real::NAN,
+            (Some(a), true) => (x[j + 1] - x[a]) / 2.0,
+            (None, _) => x[1] - x[0],
+            (Some(a), false) => x[j] - x[a],
+        })
+        .collect()
+}
 
 /// The foot strike near Zeni's candidate `i`: the first sample from `i` on where the heel is
 /// within [`STRIKE_HEIGHT_M`] of its lowest point in the next `window` samples (the stance
-/// level). Zeni's maximum comes a few frames before contact (−5 frames at 100 Hz on the
-/// Plug-in Gait trials, docs/guide.md § Events); `i` itself when the height is missing.
-fn refine_strike(height: &[Real], i: usize, window: usize) -> usize {
+/// level) and, when `by_speed` (a heel marker, not the ankle standing in), its downward
+/// speed (`velocity`, per sample) is at most [`STRIKE_SPEED_SHARE`] of its peak over those
+/// samples. Zeni's maximum comes a few frames before contact (−5 frames at 100 Hz on the
+/// Plug-in Gait trials, docs/guide.md § Gait events). Without such a sample the height alone
+/// decides; `i` itself when the height is missing.
+fn refine_strike(
+    height: &[Real],
+    velocity: &[Real],
+    i: usize,
+    window: usize,
+    by_speed: bool,
+) -> usize {
     let end = (i + window).min(height.len());
+    if i >= end {
+        return i;
+    }
     let level = height[i..end]
         .iter()
         .copied()
@@ -331,15 +404,34 @@ fn refine_strike(height: &[Real], i: usize, window: usize) -> usize {
     if !level.is_finite() {
         return i;
     }
-    (i..end)
-        .find(|&j| height[j] <= level + STRIKE_HEIGHT_M)
-        .unwrap_or(i)
+    let down = |j: usize| height[j] <= level + STRIKE_HEIGHT_M;
+    let peak = velocity[i..end]
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite())
+        .fold(Real::INFINITY, Real::min);
+    if by_speed
+        && peak < 0.0
+        && let Some(j) = (i..end).find(|&j| down(j) && velocity[j] >= STRIKE_SPEED_SHARE * peak)
+    {
+        return j;
+    }
+    (i..end).find(|&j| down(j)).unwrap_or(i)
 }
 
 /// The foot off near Zeni's candidate `i`: from the toe's lowest point in the `window`
-/// samples up to `i` (its stance level), the first sample where it is [`OFF_HEIGHT_M`] above
-/// it; `i` when there is none.
-fn refine_off(height: &[Real], i: usize, window: usize) -> usize {
+/// samples up to `i` (its stance level), with `by_speed = Some(after)` (a forefoot marker)
+/// the first sample up to `after` samples past `i` where it is [`OFF_HEIGHT_M`] above it and
+/// rises (`velocity`, per sample) at least at [`OFF_SPEED_SHARE`] of its peak upward speed
+/// over those samples; else (a toe tip, or no such sample) the first where it is
+/// [`OFF_HEIGHT_M`] above it up to `i`; `i` when there is none.
+fn refine_off(
+    height: &[Real],
+    velocity: &[Real],
+    i: usize,
+    window: usize,
+    by_speed: Option<usize>,
+) -> usize {
     let start = i.saturating_sub(window);
     let Some((low, level)) = (start..=i.min(height.len().saturating_sub(1)))
         .filter(|&j| height[j].is_finite())
@@ -348,9 +440,21 @@ fn refine_off(height: &[Real], i: usize, window: usize) -> usize {
     else {
         return i;
     };
-    (low..=i)
-        .find(|&j| height[j] > level + OFF_HEIGHT_M)
-        .unwrap_or(i)
+    let up = |j: usize| height[j] > level + OFF_HEIGHT_M;
+    if let Some(after) = by_speed {
+        let end = (i + after + 1).min(height.len());
+        let peak = velocity[low..end]
+            .iter()
+            .copied()
+            .filter(|v| v.is_finite())
+            .fold(Real::NEG_INFINITY, Real::max);
+        if peak > 0.0
+            && let Some(j) = (low..end).find(|&j| up(j) && velocity[j] >= OFF_SPEED_SHARE * peak)
+        {
+            return j;
+        }
+    }
+    (low..=i).find(|&j| up(j)).unwrap_or(i)
 }
 
 /// Indices of the maxima of `s` over ±`w` samples, above the mean of its finite values, with
@@ -534,6 +638,49 @@ mod tests {
         gap[10] = Real::NAN;
         let n = normalise_cycle(&gap, &c);
         assert!(n[50].is_nan() && n[45].is_nan() && n[40].is_finite());
+    }
+
+    #[test]
+    fn foot_off_at_the_forefoot_toes_steep_rise_not_its_heel_off_rise() {
+        // A forefoot toe marker (m, one sample a frame): flat at 0 until 10, a first rise
+        // to 16 mm at heel-off (11–14), a plateau, then the steep rise of the swing from 18.
+        let mut z = vec![0.0; 40];
+        for (j, v) in z.iter_mut().enumerate().skip(11) {
+            *v = match j {
+                11..=14 => 0.004 * (j - 10) as Real,
+                15..=17 => 0.016,
+                _ => 0.016 + 0.012 * (j - 17) as Real,
+            };
+        }
+        let v = central_differences(&z);
+        // The height alone: 10 mm up at sample 13 (heel-off); with the speed: 18 (swing).
+        assert_eq!(refine_off(&z, &v, 20, 20, None), 13);
+        assert_eq!(refine_off(&z, &v, 20, 20, Some(10)), 18);
+        // A heel that lands fast and then settles: 1.5 mm above its level at sample 5 but
+        // still coming down at 4.5 mm a sample (of 10 at the peak); 0.5 mm at 6.
+        let h: Vec<Real> = (0..30)
+            .map(|j| match j {
+                0..=4 => 0.05 - 0.01 * j as Real,
+                5..=8 => 0.002 - 0.0005 * (j - 4) as Real,
+                _ => 0.0,
+            })
+            .collect();
+        let v = central_differences(&h);
+        assert_eq!(refine_strike(&h, &v, 0, 20, false), 5);
+        assert_eq!(refine_strike(&h, &v, 0, 20, true), 6);
+    }
+
+    #[test]
+    fn refinements_survive_missing_and_short_signals() {
+        let nan = vec![Real::NAN; 5];
+        let v = central_differences(&nan);
+        assert_eq!(refine_strike(&nan, &v, 2, 10, true), 2);
+        assert_eq!(refine_off(&nan, &v, 2, 10, Some(3)), 2);
+        assert_eq!(refine_strike(&[0.0], &[Real::NAN], 0, 1, true), 0);
+        assert_eq!(refine_off(&[0.0], &[Real::NAN], 0, 1, Some(1)), 0);
+        assert!(central_differences(&[]).is_empty());
+        assert!(central_differences(&[1.0])[0].is_nan());
+        assert_eq!(central_differences(&[0.0, 1.0, 4.0]), [1.0, 2.0, 3.0]);
     }
 
     #[test]
