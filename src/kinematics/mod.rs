@@ -32,7 +32,12 @@ use crate::model::{Figure, Geometry, LinkId, MarkerId, MotionKind};
 /// every DOF and marker positions. Create with [`Figure::data`]; reuse across frames.
 #[derive(Clone, Debug)]
 pub struct FigureData {
+    /// World pose of every moving link (folded links' entries are unused: see
+    /// [`FigureData::world_from_link`]).
     pub(crate) world_from_link: Vec<Iso3>,
+    /// The figure's folding (anchor and `anchor_from_link` per link), shared with it.
+    placement: std::sync::Arc<[(u32, Iso3)]>,
+    world_from_figure: Iso3,
     /// Per joint, the motion transform `M = M_1 ⋯ M_k` (joint frame → moved frame).
     pub(crate) joint_motion: Vec<Iso3>,
     /// Per motion, its value (spherical motions: the rotation angle).
@@ -48,6 +53,8 @@ impl Figure {
     pub fn data(&self) -> FigureData {
         FigureData {
             world_from_link: vec![Iso3::identity(); self.links.len()],
+            placement: self.folding.placement.clone(),
+            world_from_figure: self.world_from_figure,
             joint_motion: vec![Iso3::identity(); self.links.len()],
             motion_values: vec![0.0; self.motions.len()],
             dof_twist: vec![Twist::ZERO; self.dofs.len()],
@@ -57,9 +64,24 @@ impl Figure {
 }
 
 impl FigureData {
-    /// World pose of a link (after [`forward_kinematics`]).
-    pub fn world_from_link(&self, link: LinkId) -> &Iso3 {
-        &self.world_from_link[link.index()]
+    /// World pose of a link (after [`forward_kinematics`]). A folded (DOF-less) link's pose is
+    /// composed here from its anchor's and a constant, so every link has one.
+    pub fn world_from_link(&self, link: LinkId) -> Iso3 {
+        let (anchor, anchor_from_link) = &self.placement[link.index()];
+        if *anchor == link.0 {
+            self.world_from_link[link.index()]
+        } else {
+            self.world_from_anchor(*anchor) * anchor_from_link
+        }
+    }
+
+    /// The world pose of an anchor (a moving link, or the figure frame for `LinkDofs::ROOT`).
+    #[inline(always)]
+    fn world_from_anchor(&self, anchor: u32) -> Iso3 {
+        match self.world_from_link.get(anchor as usize) {
+            Some(x) => *x,
+            None => self.world_from_figure,
+        }
     }
 
     /// The motion transform of the joint carrying `link`, in its joint frame.
@@ -96,12 +118,12 @@ pub fn forward_kinematics(fig: &Figure, data: &mut FigureData, q: &[Real]) {
         q.len(),
         fig.nq()
     );
-    for (l, joint) in fig.joints.iter().enumerate() {
-        let world_from_parent = match fig.links[l].parent {
-            Some(p) => data.world_from_link[p.index()],
-            None => fig.world_from_figure,
-        };
-        let world_from_joint = world_from_parent * joint.parent_from_joint;
+    // Only the moving joints: DOF-less links are folded into each joint's placement on the
+    // anchor of its parent (`Figure::folding`).
+    for &(l, anchor, anchor_from_joint) in &fig.folding.moving {
+        let l = l as usize;
+        let joint = &fig.joints[l];
+        let world_from_joint = data.world_from_anchor(anchor) * anchor_from_joint;
         // `x` is the world pose of the frame before the current motion.
         let mut x = world_from_joint;
         for mi in joint.motions.start as usize..joint.motions.end as usize {
@@ -149,9 +171,8 @@ pub fn forward_kinematics(fig: &Figure, data: &mut FigureData, q: &[Real]) {
         data.joint_motion[l] = world_from_joint.inv_mul(&x);
         data.world_from_link[l] = x * joint.joint_from_child;
     }
-    for (k, m) in fig.markers.iter().enumerate() {
-        data.markers[k] =
-            (data.world_from_link[m.link.index()] * nalgebra::Point3::from(m.offset)).coords;
+    for (k, &(anchor, offset)) in fig.folding.markers.iter().enumerate() {
+        data.markers[k] = (data.world_from_anchor(anchor) * nalgebra::Point3::from(offset)).coords;
     }
 }
 

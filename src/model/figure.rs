@@ -321,7 +321,29 @@ pub struct Figure {
     pub(crate) flat_range: Vec<(u32, u32)>,
     /// `0, 1, …, dofs − 1`: the DOFs of a joint as a slice, for walking the supports.
     pub(crate) dof_ids: Vec<u32>,
+    /// DOF-less links folded into constant transforms (issue #15): what forward kinematics
+    /// walks, and where each link and marker sits on a moving link.
+    pub(crate) folding: Folding,
     pub(crate) names: Names,
+}
+
+/// The figure with its DOF-less links folded away (issue #15; `docs/model.md` § Folded
+/// links). A link whose joint has no motion (an imported model's "ghost" segments, welds,
+/// fixed offsets) moves rigidly with its nearest ancestor that has one, its *anchor*; forward
+/// kinematics then walks only the moving joints, each placed directly on its anchor, and every
+/// marker is re-expressed on the anchor of its link. The folded links' poses stay available:
+/// [`FigureData::world_from_link`](crate::kinematics::FigureData::world_from_link) composes
+/// them on demand from the anchor's pose and the constant.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Folding {
+    /// Per link: its anchor (itself for a moving link; [`LinkDofs::ROOT`] when no ancestor
+    /// moves, i.e. the link is fixed in the figure frame) and `anchor_from_link`.
+    pub placement: std::sync::Arc<[(u32, Iso3)]>,
+    /// The moving links, parents first: `(link, anchor of its parent, anchor_from_joint)`,
+    /// where `anchor_from_joint = anchor_from_parent · parent_from_joint`.
+    pub moving: Vec<(u32, u32, Iso3)>,
+    /// Per marker: its link's anchor and the marker's position in the anchor frame.
+    pub markers: Vec<(u32, Vec3)>,
 }
 
 /// The most entries [`Figure::flat_support`] may hold (256 KiB).
@@ -657,7 +679,55 @@ impl Figure {
         }
         self.dof_ids = (0..self.dofs.len() as u32).collect();
         self.flatten_support();
+        self.fold();
         self
+    }
+
+    /// Builds [`Figure::folding`]: the anchor of every link, the moving joints placed on their
+    /// anchors, and the markers re-expressed on theirs.
+    fn fold(&mut self) {
+        let root = LinkDofs::ROOT;
+        let mut placement: Vec<(u32, Iso3)> = Vec::with_capacity(self.links.len());
+        let mut moving = Vec::new();
+        for (l, (link, joint)) in self.links.iter().zip(&self.joints).enumerate() {
+            // The parent's anchor and `anchor_from_parent` (the figure frame for a root).
+            let (anchor, anchor_from_parent) = match link.parent {
+                Some(p) => placement[p.index()],
+                None => (root, Iso3::identity()),
+            };
+            let anchor_from_joint = anchor_from_parent * joint.parent_from_joint;
+            if joint.motions.is_empty() {
+                placement.push((anchor, anchor_from_joint * joint.joint_from_child));
+            } else {
+                moving.push((l as u32, anchor, anchor_from_joint));
+                placement.push((l as u32, Iso3::identity()));
+            }
+        }
+        let markers = self
+            .markers
+            .iter()
+            .map(|m| {
+                let (anchor, anchor_from_link) = placement[m.link.index()];
+                let p = anchor_from_link * nalgebra::Point3::from(m.offset);
+                (anchor, p.coords)
+            })
+            .collect();
+        self.folding = Folding {
+            placement: placement.into(),
+            moving,
+            markers,
+        };
+    }
+
+    /// The number of links forward kinematics walks: those whose joint has a motion (the
+    /// others are folded into constant transforms, [`Figure::folding`]).
+    ///
+    /// ```
+    /// let fig = anatomik::model::Figure::builtin("anatomical").unwrap();
+    /// assert!(fig.moving_links() <= fig.links().len());
+    /// ```
+    pub fn moving_links(&self) -> usize {
+        self.folding.moving.len()
     }
 
     /// Fills `flat_support` for the links that carry markers, if that fits in

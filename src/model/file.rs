@@ -716,6 +716,7 @@ impl Builder<'_> {
             flat_support: Vec::new(),
             flat_range: Vec::new(),
             dof_ids: Vec::new(),
+            folding: Default::default(),
             names: Names::default(),
         };
 

@@ -3,3 +3,4 @@
 mod issue_0010_cli;
 mod issue_0010_hangs;
 mod issue_0010_sanity;
+mod issue_0015_speed;
