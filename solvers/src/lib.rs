@@ -74,6 +74,6 @@ pub use bounds::Bounds;
 pub use config::{ConfigError, LinearSolver, LmBuilder, LmConfig};
 pub use lm::LevenbergMarquardt;
 pub use loss::Loss;
-pub use problem::{EvalError, Problem};
+pub use problem::{EvalError, Problem, zero_jacobian};
 pub use report::{IterationState, NoObserver, Observer, ObserverAction, Report, Termination};
 pub use workspace::Workspace;

@@ -2,7 +2,7 @@
 //! robust reweighting and a manifold retraction. `docs/solver.md` derives every formula used
 //! here.
 
-use nalgebra::DVector;
+use nalgebra::{DMatrix, DVector};
 
 use crate::linalg::{
     all_finite, apply_qt, axpy, cholesky_upper, dot, dot2, norm, qrfac, qrsolv, solve_upper,
@@ -289,12 +289,27 @@ impl<P: Problem + ?Sized> Run<'_, P> {
         }
         ws.state.evaluations = 1;
         ws.state.jacobian_evaluations = 1;
-        ws.jac.as_mut_slice().fill(0.0); // memset; `DMatrix::fill` loops per element
+        // The declared structure: outside the previous problem's rows both Jacobian buffers
+        // are zero; clear what it could write that this one may not, then keep the invariant
+        // by zeroing only the declared rows before each evaluation.
+        for j in 0..n {
+            let r = self.problem.jacobian_rows(j);
+            let lo = r.start.min(m);
+            let new = (lo, r.end.clamp(lo, m));
+            let old = ws.jac_rows[j];
+            if old != new {
+                for buf in [&mut ws.jac, &mut ws.jac_trial] {
+                    buf.as_mut_slice()[j * m + old.0..j * m + old.1].fill(0.0);
+                }
+                ws.jac_rows[j] = new;
+            }
+        }
+        clear_rows(&mut ws.jac, &ws.jac_rows);
         let ok = self
             .problem
             .evaluate(&ws.x, &mut ws.r, Some(&mut ws.jac))
             .is_ok()
-            && all_finite(ws.jac.as_slice());
+            && finite_rows(&ws.jac, &ws.jac_rows);
         let cost = if ok {
             self.cost_of(self.ws.r.as_slice())
         } else {
@@ -340,12 +355,16 @@ impl<P: Problem + ?Sized> Run<'_, P> {
         // The rows between each column's first and last non-zero: IK Jacobians have long runs
         // of exact zeros (markers that do not move with a joint), and every product below only
         // runs over the overlap of these ranges.
+        // Only the declared rows are scanned: the others are zero.
         for (j, col) in ws.jac.as_slice().chunks_exact(m).enumerate() {
-            let lo = col.iter().position(|&v| v != 0.0).unwrap_or(m);
-            let hi = if lo == m {
-                m
-            } else {
-                m - col.iter().rev().position(|&v| v != 0.0).unwrap_or(0)
+            let (dlo, dhi) = ws.jac_rows[j];
+            let rows = &col[dlo..dhi];
+            let (lo, hi) = match rows.iter().position(|&v| v != 0.0) {
+                Some(a) => {
+                    let b = rows.iter().rev().position(|&v| v != 0.0).unwrap_or(0);
+                    (dlo + a, dhi - b)
+                }
+                None => (m, m),
             };
             ws.row_lo[j] = lo;
             ws.row_hi[j] = hi;
@@ -827,11 +846,11 @@ impl<P: Problem + ?Sized> Run<'_, P> {
             ws.state.evaluations += 1;
             let ok = if speculative {
                 ws.state.jacobian_evaluations += 1;
-                ws.jac_trial.as_mut_slice().fill(0.0);
+                clear_rows(&mut ws.jac_trial, &ws.jac_rows);
                 self.problem
                     .evaluate(&ws.x_trial, &mut ws.r_trial, Some(&mut ws.jac_trial))
                     .is_ok()
-                    && all_finite(ws.jac_trial.as_slice())
+                    && finite_rows(&ws.jac_trial, &ws.jac_rows)
             } else {
                 self.problem
                     .evaluate(&ws.x_trial, &mut ws.r_trial, None)
@@ -968,12 +987,12 @@ impl<P: Problem + ?Sized> Run<'_, P> {
                     }
                     st.evaluations += 1;
                     st.jacobian_evaluations += 1;
-                    ws.jac.as_mut_slice().fill(0.0); // memset; `DMatrix::fill` loops per element
+                    clear_rows(&mut ws.jac, &ws.jac_rows);
                     let ok = self
                         .problem
                         .evaluate(&ws.x, &mut ws.r, Some(&mut ws.jac))
                         .is_ok()
-                        && all_finite(ws.jac.as_slice())
+                        && finite_rows(&ws.jac, &ws.jac_rows)
                         && all_finite(ws.r.as_slice());
                     if !ok {
                         return Some(Termination::EvaluationFailed);
@@ -987,6 +1006,23 @@ impl<P: Problem + ?Sized> Run<'_, P> {
             }
         }
     }
+}
+
+/// Zeroes the declared rows of every column of `jac` (`Workspace::jac_rows`).
+fn clear_rows(jac: &mut DMatrix<f64>, rows: &[(usize, usize)]) {
+    let m = jac.nrows();
+    for (col, &(lo, hi)) in jac.as_mut_slice().chunks_exact_mut(m.max(1)).zip(rows) {
+        col[lo..hi].fill(0.0);
+    }
+}
+
+/// Whether the declared rows of every column of `jac` are finite (the others are zero).
+fn finite_rows(jac: &DMatrix<f64>, rows: &[(usize, usize)]) -> bool {
+    let m = jac.nrows();
+    jac.as_slice()
+        .chunks_exact(m.max(1))
+        .zip(rows)
+        .all(|(col, &(lo, hi))| all_finite(&col[lo..hi]))
 }
 
 /// The report of a run in `state` that stopped with `termination`.

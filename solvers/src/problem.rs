@@ -81,7 +81,10 @@ pub trait Problem {
     /// at `x` (that is `∂r/∂x` for plain vectors).
     ///
     /// The Jacobian arrives filled with zeros, so a problem writes only its non-zero entries
-    /// (an IK Jacobian is mostly zeros). The residuals arrive with stale values: write them all.
+    /// (an IK Jacobian is mostly zeros), and may accumulate into them. The residuals arrive
+    /// with stale values: write them all. A problem that declares its structure
+    /// ([`jacobian_rows`](Problem::jacobian_rows)) must write nothing outside it; the solver
+    /// then zeroes only the declared rows ([`zero_jacobian`] does the same for other callers).
     ///
     /// # Errors
     ///
@@ -122,6 +125,75 @@ pub trait Problem {
         out.copy_from(x);
         *out += step;
     }
+
+    /// The structure of the Jacobian: the rows outside which column `column` is zero at every
+    /// `x` (a marker moves only with the coordinates of its own chain, so in an IK problem
+    /// most columns are non-zero on a few rows only). The default, every row, is always
+    /// correct. The solver zeroes only these rows before an evaluation, checks and scans only
+    /// them, and forms the normal matrix over their overlaps (docs/decisions on the Jacobian
+    /// structure). A range beyond `num_residuals` is cut to it.
+    ///
+    /// # Example
+    ///
+    /// ```
+    /// use anatomik_solvers::{EvalError, Problem};
+    /// use nalgebra::{DMatrix, DVector};
+    /// /// r = (x₀ − 1, x₁ − 2): each column is non-zero on one row only.
+    /// struct Diagonal;
+    /// impl Problem for Diagonal {
+    ///     fn num_params(&self) -> usize { 2 }
+    ///     fn num_residuals(&self) -> usize { 2 }
+    ///     fn evaluate(&mut self, x: &DVector<f64>, r: &mut DVector<f64>, j: Option<&mut DMatrix<f64>>)
+    ///         -> Result<(), EvalError> {
+    ///         r[0] = x[0] - 1.0;
+    ///         r[1] = x[1] - 2.0;
+    ///         if let Some(j) = j {
+    ///             j[(0, 0)] = 1.0;
+    ///             j[(1, 1)] = 1.0;
+    ///         }
+    ///         Ok(())
+    ///     }
+    ///     fn jacobian_rows(&self, column: usize) -> std::ops::Range<usize> { column..column + 1 }
+    /// }
+    /// assert_eq!(Diagonal.jacobian_rows(1), 1..2);
+    /// ```
+    fn jacobian_rows(&self, column: usize) -> std::ops::Range<usize> {
+        let _ = column;
+        0..self.num_residuals()
+    }
+}
+
+/// Zeroes the rows of `jacobian` that `problem` declares it may write
+/// ([`Problem::jacobian_rows`]), so that a buffer reused between evaluations of the same
+/// problem can be handed to [`Problem::evaluate`] without a full clear. Entries outside the
+/// declared rows are left alone: they must be zero already (a buffer made with
+/// `DMatrix::zeros` and written only by this problem is).
+///
+/// ```
+/// use anatomik_solvers::{EvalError, Problem, zero_jacobian};
+/// use nalgebra::{DMatrix, DVector};
+/// struct Lower;
+/// impl Problem for Lower {
+///     fn num_params(&self) -> usize { 1 }
+///     fn num_residuals(&self) -> usize { 3 }
+///     fn evaluate(&mut self, _: &DVector<f64>, _: &mut DVector<f64>, _: Option<&mut DMatrix<f64>>)
+///         -> Result<(), EvalError> { Ok(()) }
+///     fn jacobian_rows(&self, _: usize) -> std::ops::Range<usize> { 1..3 }
+/// }
+/// let mut j = DMatrix::from_element(3, 1, 7.0);
+/// zero_jacobian(&Lower, &mut j);
+/// assert_eq!(j.as_slice(), &[7.0, 0.0, 0.0]);
+/// ```
+pub fn zero_jacobian<P: Problem + ?Sized>(problem: &P, jacobian: &mut DMatrix<f64>) {
+    let m = jacobian.nrows();
+    if m == 0 {
+        return;
+    }
+    for (j, col) in jacobian.as_mut_slice().chunks_exact_mut(m).enumerate() {
+        let r = problem.jacobian_rows(j);
+        let lo = r.start.min(m);
+        col[lo..r.end.clamp(lo, m)].fill(0.0);
+    }
 }
 
 impl<P: Problem + ?Sized> Problem for &mut P {
@@ -141,5 +213,8 @@ impl<P: Problem + ?Sized> Problem for &mut P {
     }
     fn retract(&self, x: &DVector<f64>, step: &DVector<f64>, out: &mut DVector<f64>) {
         (**self).retract(x, step, out)
+    }
+    fn jacobian_rows(&self, column: usize) -> std::ops::Range<usize> {
+        (**self).jacobian_rows(column)
     }
 }

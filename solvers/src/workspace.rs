@@ -33,6 +33,10 @@ pub struct Workspace {
     /// Jacobian at `x`: raw after an evaluation, reweighted after `prepare`.
     pub(crate) jac: DMatrix<f64>,
     pub(crate) jac_trial: DMatrix<f64>,
+    /// Per column, the rows `lo..hi` the current problem declares it may write
+    /// (`Problem::jacobian_rows`). Outside them `jac` and `jac_trial` are zero: the solver
+    /// zeroes only these rows before an evaluation.
+    pub(crate) jac_rows: Vec<(usize, usize)>,
     /// The full tangent step handed to `retract`.
     pub(crate) step: DVector<f64>,
     /// Per-row robust weights `√ρ'`.
@@ -132,6 +136,7 @@ impl Workspace {
             r_trial: DVector::zeros(m),
             jac: DMatrix::zeros(m, n),
             jac_trial: DMatrix::zeros(m, n),
+            jac_rows: vec![(0, 0); n],
             step: DVector::zeros(n),
             row_w: vec![1.0; m],
             js: vec![0.0; m],

@@ -401,3 +401,85 @@ fn underdetermined_problems_are_solved_by_both_linear_solvers() {
         assert!(report.final_cost < 1e-20, "{solver:?}: {report:?}");
     }
 }
+
+/// Issue #15: a problem declaring its Jacobian structure (`jacobian_rows`) gets zeroed rows
+/// only there, and a workspace reused from a problem with a wider structure (which left
+/// non-zeros everywhere) gives exactly the solve of a fresh workspace.
+#[test]
+fn issue_0015_declared_jacobian_structure_survives_workspace_reuse() {
+    /// r_i = f(x_c t_i) − f(x*_c t_i) with f(u) = u + u³/10 and c = i / K: block-diagonal,
+    /// column c touches rows c·K..(c+1)·K; the optimum x* has zero cost.
+    struct Blocks {
+        dense: bool,
+    }
+    const N: usize = 4;
+    const K: usize = 3;
+    impl Problem for Blocks {
+        fn num_params(&self) -> usize {
+            N
+        }
+        fn num_residuals(&self) -> usize {
+            N * K
+        }
+        fn evaluate(
+            &mut self,
+            x: &DVector<f64>,
+            r: &mut DVector<f64>,
+            j: Option<&mut DMatrix<f64>>,
+        ) -> Result<(), EvalError> {
+            let mut j = j;
+            for row in 0..N * K {
+                let c = row / K;
+                let t = 1.0 + row as f64;
+                let f = |u: f64| u + u * u * u / 10.0;
+                let u = x[c] * t;
+                r[row] = f(u) - f(0.1 * (c as f64 + 1.0) * t);
+                if let Some(j) = j.as_deref_mut() {
+                    // Accumulates, as the IK does: correct only on zeroed rows.
+                    j[(row, c)] += t * (1.0 + 0.3 * u * u);
+                    if self.dense {
+                        // Junk (not its derivative) the dense variant leaves in the others.
+                        for other in (0..N).filter(|&o| o != c) {
+                            j[(row, other)] += 0.5;
+                        }
+                    }
+                }
+            }
+            Ok(())
+        }
+        fn jacobian_rows(&self, column: usize) -> std::ops::Range<usize> {
+            if self.dense {
+                0..N * K
+            } else {
+                column * K..(column + 1) * K
+            }
+        }
+    }
+    for (speculative, solver) in [
+        (false, LinearSolver::Cholesky),
+        (true, LinearSolver::Cholesky),
+        (false, LinearSolver::Qr),
+        (true, LinearSolver::Qr),
+    ] {
+        let lm = LevenbergMarquardt::builder()
+            .speculative_jacobian(speculative)
+            .linear_solver(solver)
+            .build()
+            .unwrap();
+        let x0 = DVector::from_vec(vec![0.1, 0.05, 0.02, 0.01]);
+        let mut fresh_x = x0.clone();
+        let mut fresh_ws = Workspace::new(N, N * K);
+        let fresh = lm.minimize(&mut Blocks { dense: false }, &mut fresh_x, None, &mut fresh_ws);
+        let mut ws = Workspace::new(N, N * K);
+        let mut dense_x = x0.clone();
+        lm.minimize(&mut Blocks { dense: true }, &mut dense_x, None, &mut ws);
+        let mut reused_x = x0.clone();
+        let reused = lm.minimize(&mut Blocks { dense: false }, &mut reused_x, None, &mut ws);
+        assert!(fresh.termination.is_success(), "{fresh:?}");
+        assert_eq!(fresh.iterations, reused.iterations);
+        assert_eq!(fresh_x, reused_x, "speculative {speculative}, {solver:?}");
+        assert_eq!(fresh_ws.jacobian(), ws.jacobian(), "no stale entries are left");
+        // The declared solve is the plain one: the same problem without the declaration.
+        assert!(reused.final_cost < 1e-20, "{reused:?}");
+    }
+}

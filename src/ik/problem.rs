@@ -53,6 +53,9 @@ pub struct TrackingProblem<'f> {
     task_rows: usize,
     m: usize,
     scale: Real,
+    /// Per parameter, the rows its Jacobian column can be non-zero on: the observations
+    /// whose marker moves with the coordinate, and its task ([`Problem::jacobian_rows`]).
+    column_rows: Vec<(usize, usize)>,
 }
 
 impl<'f> TrackingProblem<'f> {
@@ -96,6 +99,28 @@ impl<'f> TrackingProblem<'f> {
             .collect();
         let task_rows = tasks.len();
         let n_obs = observations.len();
+        let mut column_rows = vec![(usize::MAX, 0); free.len()];
+        let mut widen = |p: usize, rows: std::ops::Range<usize>| {
+            let c: &mut (usize, usize) = &mut column_rows[p];
+            *c = (c.0.min(rows.start), c.1.max(rows.end));
+        };
+        for (o, &row) in observations.iter().zip(&row_start) {
+            let link = fig.markers()[o.marker.index()].link;
+            for d in fig.support(link) {
+                if let Some(p) = param_of[fig.dofs[d].coordinate.index()] {
+                    widen(p, row..row + o.kind.rows());
+                }
+            }
+        }
+        for (k, t) in tasks.iter().enumerate() {
+            if let Some(p) = param_of[t.coordinate.index()] {
+                widen(p, m + k..m + k + 1);
+            }
+        }
+        let column_rows = column_rows
+            .into_iter()
+            .map(|(a, b)| if a < b { (a, b) } else { (0, 0) })
+            .collect();
         TrackingProblem {
             fig,
             data: fig.data(),
@@ -111,6 +136,7 @@ impl<'f> TrackingProblem<'f> {
             task_rows,
             m: m + task_rows,
             scale: 0.0,
+            column_rows,
         }
     }
 
@@ -253,12 +279,9 @@ impl Problem for TrackingProblem<'_> {
         let (_, w) = self.present_weight();
         self.scale = if w > 0.0 { 1.0 / w } else { 0.0 };
         let m = self.m;
-        let mut jac = jacobian;
-        if let Some(j) = jac.as_deref_mut() {
-            j.as_mut_slice().fill(0.0); // a memset; `DMatrix::fill` loops element by element
-        }
-        // Column-major: entry (row, p) is at p·m + row.
-        let mut jac = jac.map(|j| j.as_mut_slice());
+        // The Jacobian arrives zeroed on the declared rows (`jacobian_rows`), the only ones
+        // written here. Column-major: entry (row, p) is at p·m + row.
+        let mut jac = jacobian.map(|j| j.as_mut_slice());
         for (i, o) in self.observations.iter().enumerate() {
             let row = self.row_start[i];
             let rows = o.kind.rows();
@@ -315,6 +338,11 @@ impl Problem for TrackingProblem<'_> {
             }
         }
         Ok(())
+    }
+
+    fn jacobian_rows(&self, column: usize) -> std::ops::Range<usize> {
+        let (a, b) = self.column_rows[column];
+        a..b
     }
 
     fn retract(&self, x: &DVector<Real>, step: &DVector<Real>, out: &mut DVector<Real>) {

@@ -1220,6 +1220,7 @@ impl<'f> TrialSolver<'f> {
         secondary: &mut Vec<Real>,
     ) -> Finish {
         let x = self.x.clone();
+        anatomik_solvers::zero_jacobian(&self.problem, &mut self.jac);
         if self
             .problem
             .evaluate(&x, &mut self.r, Some(&mut self.jac))

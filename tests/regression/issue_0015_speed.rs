@@ -97,3 +97,61 @@ fn issue_0015_builtin_figures_fold_nothing_they_move() {
         check(&fig, moving);
     }
 }
+
+/// The tracking problem's declared Jacobian structure (`jacobian_rows`) holds every non-zero
+/// entry, analytic and by central differences, for every marker observed and a task on every
+/// coordinate, on the walker, subject01 and the built-in figures.
+#[test]
+fn issue_0015_tracking_problem_structure_covers_every_non_zero() {
+    use anatomik::ik::{CoordinateTask, Observation, ObservationKind, TrackingProblem};
+    use anatomik::model::{CoordId, MarkerId};
+    use anatomik_solvers::{Problem, numdiff};
+    let mut figs = crate::kinematics::figures();
+    figs.extend(biomod("biorbd/walker_fixed_nomesh.bioMod"));
+    figs.extend(osim("opensim_gait2354/subject01_simbody.osim"));
+    for fig in &figs {
+        let observations: Vec<Observation> = fig
+            .markers()
+            .iter()
+            .enumerate()
+            .map(|(i, m)| Observation {
+                marker: MarkerId(i as u32),
+                kind: ObservationKind::Position,
+                weight: 1.0,
+                label: m.name.clone(),
+            })
+            .collect();
+        let free: Vec<CoordId> = (0..fig.nq()).map(|c| CoordId(c as u32)).collect();
+        let tasks = vec![CoordinateTask {
+            coordinate: CoordId(fig.nq() as u32 - 1),
+            value: 0.1,
+            weight: 4.0,
+        }];
+        let mut p = TrackingProblem::new(fig, observations, &free, tasks);
+        let u: Vec<f64> = (0..fig.nq()).map(|i| (i as f64 * 0.618).fract()).collect();
+        let q = crate::kinematics::sample(fig, &u);
+        let mut data = fig.data();
+        forward_kinematics(fig, &mut data, &q);
+        for i in 0..fig.markers().len() {
+            let t = data.markers()[i] + nalgebra::Vector3::new(0.01, -0.02, 0.005);
+            p.set_target(i, Some(t));
+        }
+        let x = nalgebra::DVector::from_vec(q);
+        let check = numdiff::check_jacobian(&mut p, &x, 1e-6);
+        let (mut declared, mut total) = (0, 0);
+        for c in 0..fig.nq() {
+            let rows = p.jacobian_rows(c);
+            declared += rows.len();
+            total += p.num_residuals();
+            for r in (0..p.num_residuals()).filter(|r| !rows.contains(r)) {
+                assert_eq!(check.analytic[(r, c)], 0.0, "{}: ({r}, {c})", fig.name());
+                assert!(check.numeric[(r, c)].abs() < 1e-9, "{}: ({r}, {c}) numeric", fig.name());
+            }
+        }
+        println!(
+            "{}: the declared structure is {declared} of {total} entries ({:.0} %)",
+            fig.name(),
+            100.0 * declared as f64 / total as f64
+        );
+    }
+}
