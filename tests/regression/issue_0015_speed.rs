@@ -155,3 +155,30 @@ fn issue_0015_tracking_problem_structure_covers_every_non_zero() {
         );
     }
 }
+
+proptest::proptest! {
+    /// The fast CSV numbers (zmij) read back to the same `f64`, bit for bit, and have the
+    /// precision of Rust's `{}` (the shortest round trip: never more digits).
+    #[test]
+    fn issue_0015_csv_numbers_read_back_exactly(bits in proptest::num::u64::ANY, small in -1e6f64..1e6, int in -1_000_000i64..1_000_000) {
+        use anatomik::io::csv::{Cell, write_csv};
+        let values = [f64::from_bits(bits), small, int as f64, small.to_degrees()];
+        let row: Vec<Cell> = values.iter().map(|&v| Cell::Number(v)).collect();
+        let mut out = Vec::new();
+        write_csv(&mut out, &["a".into(), "b".into(), "c".into(), "d".into()], [row]).unwrap();
+        let text = String::from_utf8(out).unwrap();
+        let line = text.lines().nth(1).unwrap();
+        for (field, v) in line.split(',').zip(values) {
+            if v.is_finite() {
+                let back: f64 = field.parse().unwrap();
+                proptest::prop_assert_eq!(back.to_bits(), if v == 0.0 { back.to_bits() } else { v.to_bits() }, "{} -> {}", v, field);
+                let display = format!("{v}");
+                let digits = |s: &str| s.split(['e', 'E']).next().unwrap().chars().filter(|c| c.is_ascii_digit()).collect::<String>().trim_start_matches('0').trim_end_matches('0').len();
+                proptest::prop_assert!(digits(field) <= digits(&display), "{} has more digits than {}", field, display);
+            } else {
+                proptest::prop_assert_eq!(field, "");
+            }
+        }
+        proptest::prop_assert_eq!(line.split(',').nth(2).unwrap(), int.to_string());
+    }
+}
