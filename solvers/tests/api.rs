@@ -469,7 +469,12 @@ fn issue_0015_declared_jacobian_structure_survives_workspace_reuse() {
         let x0 = DVector::from_vec(vec![0.1, 0.05, 0.02, 0.01]);
         let mut fresh_x = x0.clone();
         let mut fresh_ws = Workspace::new(N, N * K);
-        let fresh = lm.minimize(&mut Blocks { dense: false }, &mut fresh_x, None, &mut fresh_ws);
+        let fresh = lm.minimize(
+            &mut Blocks { dense: false },
+            &mut fresh_x,
+            None,
+            &mut fresh_ws,
+        );
         let mut ws = Workspace::new(N, N * K);
         let mut dense_x = x0.clone();
         lm.minimize(&mut Blocks { dense: true }, &mut dense_x, None, &mut ws);
@@ -478,7 +483,11 @@ fn issue_0015_declared_jacobian_structure_survives_workspace_reuse() {
         assert!(fresh.termination.is_success(), "{fresh:?}");
         assert_eq!(fresh.iterations, reused.iterations);
         assert_eq!(fresh_x, reused_x, "speculative {speculative}, {solver:?}");
-        assert_eq!(fresh_ws.jacobian(), ws.jacobian(), "no stale entries are left");
+        assert_eq!(
+            fresh_ws.jacobian(),
+            ws.jacobian(),
+            "no stale entries are left"
+        );
         // The declared solve is the plain one: the same problem without the declaration.
         assert!(reused.final_cost < 1e-20, "{reused:?}");
     }

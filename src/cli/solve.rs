@@ -7,10 +7,10 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 
-use anatomik::ik::{IkOptions, MarkerSet, lab_to_world, solve_trial};
+use anatomik::ik::{IkOptions, MarkerSet, lab_to_world, solve_trial_chunked};
 use anatomik::io::{PointKind, TimeWindow};
 use anatomik::model::BUILTIN_MODELS;
-use anatomik::report::{PathOrigin, SetupPaths, summarize, write_trial_outputs};
+use anatomik::report::{PathOrigin, SetupPaths, summarize, write_trial_outputs_timed};
 
 use super::model_arg::load_model;
 use super::names::unknown_builtin_or_file;
@@ -43,6 +43,12 @@ pub struct SolveArgs {
     /// scale S in millimetres (e.g. `cauchy:20` down-weights label swaps and outliers).
     #[arg(long, default_value = "linear", value_name = "LOSS[:MM]")]
     loss: String,
+    /// Threads for this one trial: the frames are solved in chunks on N threads, each chunk
+    /// cold-started 20 frames before its first (results equal the sequential solve's to the
+    /// solver's tolerance where the solution is unique). Trials under 400 frames, and 1, solve
+    /// sequentially.
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=1024))]
+    jobs: u16,
     /// A static trial (.c3d or .trc): calibrate the model on it first (its middle second, with
     /// this command's marker set), write `<trial>_subject.toml` and `<trial>_calibration.json`
     /// to the output folder, and solve with the calibrated model.
@@ -327,6 +333,7 @@ fn resolve_inputs(args: &SolveArgs) -> Result<Inputs> {
 }
 
 pub fn run(args: SolveArgs) -> Result<ExitCode> {
+    let started = std::time::Instant::now();
     let inputs = resolve_inputs(&args)?;
     let stem = inputs.stem.clone();
     let calibrated;
@@ -475,13 +482,14 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
     if !args.quiet {
         errln!("note: lab frame: {lab}");
     }
-    let sol = solve_trial(
+    let sol = solve_trial_chunked(
         fig,
         &traj,
         &map,
         &lab.world_from_lab(),
         frames,
         &options,
+        usize::from(args.jobs),
         &mut |f| {
             if let Some(b) = &bar {
                 b.set_position((f + 1 - start) as u64);
@@ -506,7 +514,7 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
     for c in &summary.coordinates_on_bounds {
         errln!("warning: {trial}: {c}");
     }
-    let out = write_trial_outputs(&inputs.out, &stem, &sol, &summary)?;
+    let out = write_trial_outputs_timed(&inputs.out, &stem, &sol, &mut summary, started)?;
     if !args.quiet {
         let mut printed = serde_json::json!({
             "model": summary.model,
@@ -517,6 +525,8 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
             "max_rms_mm": summary.max_rms_mm,
             "seconds": summary.seconds,
             "frames_per_second": summary.frames_per_second,
+            "process_seconds": summary.process_seconds,
+            "process_frames_per_second": summary.process_frames_per_second,
             "iterations_per_frame": summary.iterations_per_frame,
             "unobserved_coordinates": summary.unobserved_coordinates,
             "coordinates_on_bounds": summary.coordinates_on_bounds,

@@ -7,6 +7,7 @@
 //! ([`ObservationKind`]); both enter the same problem as residual blocks.
 
 pub mod calibration;
+mod chunked;
 pub mod functional;
 mod lab;
 mod markerset;
@@ -20,6 +21,7 @@ pub use calibration::{
     Calibration, CalibrationError, CalibrationOptions, CalibrationReport, FunctionalTrial,
     MarkerFit, SegmentScale, average_frames, calibrate, calibrate_functional, scale_model,
 };
+pub use chunked::{CHUNK_OVERLAP, solve_trial_chunked};
 pub use functional::{FunctionalCentre, functional_joint_centre};
 pub use lab::{LabDecidedBy, LabRotation, LabToWorld, lab_to_world};
 pub use markerset::{

@@ -14,6 +14,6 @@ pub use compare::{
     compare, marker_regions, summary_paragraph, t_quantile_975, to_markdown,
 };
 pub use html::{compare_html, escape_html, figure, page_end, page_start};
-pub use outputs::{TrialOutputs, write_trial_outputs};
+pub use outputs::{TrialOutputs, write_trial_outputs, write_trial_outputs_timed};
 pub use study::{Study, StudyMarker, StudyPair, study, study_html};
 pub use summary::{PathOrigin, SetupPaths, TrialSummary, summarize};

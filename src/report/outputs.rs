@@ -56,6 +56,46 @@ pub fn write_trial_outputs(
     sol: &TrialSolution,
     summary: &TrialSummary,
 ) -> std::io::Result<TrialOutputs> {
+    let out = write_curves(dir, stem, sol)?;
+    write_summary(&out, summary)?;
+    Ok(out)
+}
+
+/// As [`write_trial_outputs`], and records the whole-process time in the summary
+/// ([`TrialSummary::process_seconds`]): from `started` to the other three files written.
+///
+/// # Errors
+/// I/O errors, with the path in the message.
+pub fn write_trial_outputs_timed(
+    dir: &Path,
+    stem: &str,
+    sol: &TrialSolution,
+    summary: &mut TrialSummary,
+    started: std::time::Instant,
+) -> std::io::Result<TrialOutputs> {
+    let out = write_curves(dir, stem, sol)?;
+    let seconds = started.elapsed().as_secs_f64();
+    summary.process_seconds = Some(seconds);
+    summary.process_frames_per_second = (seconds > 0.0).then(|| sol.frames.len() as Real / seconds);
+    write_summary(&out, summary)?;
+    Ok(out)
+}
+
+fn io_context(p: &Path, e: std::io::Error) -> std::io::Error {
+    std::io::Error::new(e.kind(), format!("{}: {e}", p.display()))
+}
+
+/// The summary file of [`write_trial_outputs`].
+fn write_summary(out: &TrialOutputs, summary: &TrialSummary) -> std::io::Result<()> {
+    let json = serde_json::to_string_pretty(summary).map_err(std::io::Error::other)?;
+    write_atomic(&out.summary, |w| {
+        std::io::Write::write_all(w, json.as_bytes())
+    })
+    .map_err(|e| io_context(&out.summary, e))
+}
+
+/// The `.mot`, the joint-curve CSV and the residuals of [`write_trial_outputs`].
+fn write_curves(dir: &Path, stem: &str, sol: &TrialSolution) -> std::io::Result<TrialOutputs> {
     std::fs::create_dir_all(dir)?;
     let out = TrialOutputs {
         mot: dir.join(format!("{stem}.mot")),
@@ -63,9 +103,7 @@ pub fn write_trial_outputs(
         residuals: dir.join(format!("{stem}_residuals.csv")),
         summary: dir.join(format!("{stem}_summary.json")),
     };
-    let ctx = |p: &Path, e: std::io::Error| {
-        std::io::Error::new(e.kind(), format!("{}: {e}", p.display()))
-    };
+    let ctx = io_context;
 
     // .mot: primary coordinates of solved frames.
     let time: Vec<Real> = sol.frames.iter().map(|f| f.time).collect();
@@ -154,11 +192,5 @@ pub fn write_trial_outputs(
     });
     write_atomic(&out.residuals, |w| write_csv(w, &header, rows))
         .map_err(|e| ctx(&out.residuals, e))?;
-
-    let json = serde_json::to_string_pretty(summary).map_err(std::io::Error::other)?;
-    write_atomic(&out.summary, |w| {
-        std::io::Write::write_all(w, json.as_bytes())
-    })
-    .map_err(|e| ctx(&out.summary, e))?;
     Ok(out)
 }

@@ -41,6 +41,13 @@ pub struct TrialSummary {
     pub seconds: Real,
     /// Frames per second.
     pub frames_per_second: Real,
+    /// Whole-process wall time (s): from the command's start (reading the model) to the
+    /// trial's outputs written, all but this summary (`anatomik solve`; issue #15).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub process_seconds: Option<Real>,
+    /// Frames per second of the whole process ([`process_seconds`](Self::process_seconds)).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub process_frames_per_second: Option<Real>,
     /// Coordinates no marker observes (held at their defaults in the `.mot`, empty in the CSV).
     pub unobserved_coordinates: Vec<String>,
     /// Coordinates on a solver bound in more than 20 % of the solved frames
@@ -186,6 +193,8 @@ pub fn summarize(
         } else {
             0.0
         },
+        process_seconds: None,
+        process_frames_per_second: None,
         unobserved_coordinates: sol.never_observed.clone(),
         coordinates_on_bounds: sol.coordinates_on_bounds(BOUND_CONTACT_FRACTION),
         lab_frame: None,

@@ -30,7 +30,9 @@ fn unfolded_difference(fig: &Figure, q: &[f64]) -> (f64, f64) {
     let mut world: Vec<Iso3> = Vec::with_capacity(fig.links().len());
     let (mut dt, mut dr) = (0.0_f64, 0.0_f64);
     for (l, (link, joint)) in fig.links().iter().zip(fig.joints()).enumerate() {
-        let parent = link.parent.map_or(*fig.world_from_figure(), |p| world[p.index()]);
+        let parent = link
+            .parent
+            .map_or(*fig.world_from_figure(), |p| world[p.index()]);
         let x = parent
             * joint.parent_from_joint
             * data.joint_motion(LinkId(l as u32))
@@ -57,8 +59,13 @@ fn check(fig: &Figure, moving: usize) {
         let q = crate::kinematics::sample(fig, &u);
         let (dt, dr) = unfolded_difference(fig, &q);
         // Folding reassociates products of isometries: rounding only (≈ 1e-16 per product).
-        assert!(dt < 1e-12 && dr < 1e-12, "{}: folded poses differ by {dt:e} m, {dr:e} rad", fig.name());
-        crate::kinematics::check_jacobian(fig, &q).unwrap_or_else(|e| panic!("{}: {e}", fig.name()));
+        assert!(
+            dt < 1e-12 && dr < 1e-12,
+            "{}: folded poses differ by {dt:e} m, {dr:e} rad",
+            fig.name()
+        );
+        crate::kinematics::check_jacobian(fig, &q)
+            .unwrap_or_else(|e| panic!("{}: {e}", fig.name()));
     }
 }
 
@@ -93,7 +100,11 @@ fn issue_0015_folded_subject01_matches_the_unfolded_walk() {
 #[test]
 fn issue_0015_builtin_figures_fold_nothing_they_move() {
     for fig in crate::kinematics::figures() {
-        let moving = fig.joints().iter().filter(|j| !j.motions.is_empty()).count();
+        let moving = fig
+            .joints()
+            .iter()
+            .filter(|j| !j.motions.is_empty())
+            .count();
         check(&fig, moving);
     }
 }
@@ -145,7 +156,11 @@ fn issue_0015_tracking_problem_structure_covers_every_non_zero() {
             total += p.num_residuals();
             for r in (0..p.num_residuals()).filter(|r| !rows.contains(r)) {
                 assert_eq!(check.analytic[(r, c)], 0.0, "{}: ({r}, {c})", fig.name());
-                assert!(check.numeric[(r, c)].abs() < 1e-9, "{}: ({r}, {c}) numeric", fig.name());
+                assert!(
+                    check.numeric[(r, c)].abs() < 1e-9,
+                    "{}: ({r}, {c}) numeric",
+                    fig.name()
+                );
             }
         }
         println!(
@@ -180,5 +195,60 @@ proptest::proptest! {
             }
         }
         proptest::prop_assert_eq!(line.split(',').nth(2).unwrap(), int.to_string());
+    }
+}
+
+/// `solve --jobs N`: a long synthetic trial (noise and gaps, so the solver works, but a unique
+/// solution in every frame) solved in chunks on 2 and 3 threads equals the sequential solve
+/// within 1e-6 rad (1e-6 m for lengths), frame for frame, with the same statuses.
+#[test]
+fn issue_0015_chunked_solve_equals_the_sequential_solve() {
+    use anatomik::ik::synthetic::{SynthOptions, synthesize};
+    use anatomik::ik::{IkOptions, MarkerSet, lab_to_world, solve_trial, solve_trial_chunked};
+    let fig = Figure::builtin("anatomical").unwrap();
+    let trial = synthesize(
+        &fig,
+        &SynthOptions {
+            seconds: 10.0,
+            noise: 0.001,
+            gap_fraction: 0.05,
+            ..SynthOptions::default()
+        },
+    )
+    .unwrap();
+    let traj = &trial.markers;
+    let map = MarkerSet::identity(&fig)
+        .resolve(&fig, &traj.labels, "identity")
+        .unwrap();
+    let lab = lab_to_world(&fig, traj.up_axis, None).world_from_lab();
+    let opts = IkOptions::default();
+    let frames = 0..traj.num_samples();
+    let seq = solve_trial(&fig, traj, &map, &lab, frames.clone(), &opts, &mut |_| {}).unwrap();
+    for jobs in [2, 3] {
+        let mut seen = 0;
+        let par = solve_trial_chunked(
+            &fig,
+            traj,
+            &map,
+            &lab,
+            frames.clone(),
+            &opts,
+            jobs,
+            &mut |_| seen += 1,
+        )
+        .unwrap();
+        assert_eq!(seen, frames.len());
+        assert_eq!(par.frames.len(), seq.frames.len());
+        let mut worst = 0.0_f64;
+        for (f, (a, b)) in seq.frames.iter().zip(&par.frames).enumerate() {
+            assert_eq!((a.frame, a.status), (b.frame, b.status), "frame {f}");
+            for (x, y) in seq.q[f].iter().zip(&par.q[f]) {
+                if x.is_finite() || y.is_finite() {
+                    worst = worst.max((x - y).abs());
+                }
+            }
+        }
+        println!("--jobs {jobs}: largest difference from the sequential solve {worst:.2e}");
+        assert!(worst < 1e-6, "--jobs {jobs}: {worst:e}");
     }
 }
