@@ -43,6 +43,10 @@ pub struct SynthArgs {
     /// Random seed.
     #[arg(long, default_value_t = 2026)]
     seed: u64,
+    /// Walking speed along the world X axis (m/s); 0 walks on the spot (a treadmill), which
+    /// keeps a long trial inside the pelvis's 20 m translation range.
+    #[arg(long, default_value_t = 1.3, value_name = "M/S", allow_negative_numbers = true)]
+    speed: f64,
 }
 
 pub fn run(args: SynthArgs) -> Result<ExitCode> {
@@ -52,6 +56,9 @@ pub fn run(args: SynthArgs) -> Result<ExitCode> {
     if !(args.seconds > 0.0 && args.seconds <= 3600.0 && args.rate > 0.0 && args.rate <= 10_000.0) {
         bail!("--seconds must be in (0, 3600] and --rate in (0, 10000]");
     }
+    if !(args.speed.is_finite() && args.speed.abs() <= 10.0) {
+        bail!("--speed {}: must be within ±10 m/s", args.speed);
+    }
     let m = load_model(&args.model, "--model")?;
     let fig = &m.figure;
     let opts = SynthOptions {
@@ -60,6 +67,7 @@ pub fn run(args: SynthArgs) -> Result<ExitCode> {
         noise: args.noise_mm * 1e-3,
         gap_fraction: args.gaps,
         seed: args.seed,
+        speed: args.speed,
         ..SynthOptions::default()
     };
     let trial = synthesize(fig, &opts)?;
