@@ -45,7 +45,12 @@ pub struct SynthArgs {
     seed: u64,
     /// Walking speed along the world X axis (m/s); 0 walks on the spot (a treadmill), which
     /// keeps a long trial inside the pelvis's 20 m translation range.
-    #[arg(long, default_value_t = 1.3, value_name = "M/S", allow_negative_numbers = true)]
+    #[arg(
+        long,
+        default_value_t = 1.3,
+        value_name = "M/S",
+        allow_negative_numbers = true
+    )]
     speed: f64,
 }
 

@@ -33,11 +33,11 @@ use crate::model::{Figure, Geometry, LinkId, MarkerId, MotionKind};
 #[derive(Clone, Debug)]
 pub struct FigureData {
     /// World pose of every moving link (folded links' entries are unused: see
-    /// [`FigureData::world_from_link`]).
+    /// [`FigureData::world_from_link`]), then of the figure frame (constant), so that an anchor
+    /// is always an index.
     pub(crate) world_from_link: Vec<Iso3>,
     /// The figure's folding (anchor and `anchor_from_link` per link), shared with it.
     placement: std::sync::Arc<[(u32, Iso3)]>,
-    world_from_figure: Iso3,
     /// Per joint, the motion transform `M = M_1 ⋯ M_k` (joint frame → moved frame).
     pub(crate) joint_motion: Vec<Iso3>,
     /// Per motion, its value (spherical motions: the rotation angle).
@@ -52,9 +52,11 @@ impl Figure {
     /// A fresh [`FigureData`] sized for this figure.
     pub fn data(&self) -> FigureData {
         FigureData {
-            world_from_link: vec![Iso3::identity(); self.links.len()],
+            world_from_link: (0..self.links.len())
+                .map(|_| Iso3::identity())
+                .chain([self.world_from_figure])
+                .collect(),
             placement: self.folding.placement.clone(),
-            world_from_figure: self.world_from_figure,
             joint_motion: vec![Iso3::identity(); self.links.len()],
             motion_values: vec![0.0; self.motions.len()],
             dof_twist: vec![Twist::ZERO; self.dofs.len()],
@@ -71,16 +73,7 @@ impl FigureData {
         if *anchor == link.0 {
             self.world_from_link[link.index()]
         } else {
-            self.world_from_anchor(*anchor) * anchor_from_link
-        }
-    }
-
-    /// The world pose of an anchor (a moving link, or the figure frame for `LinkDofs::ROOT`).
-    #[inline(always)]
-    fn world_from_anchor(&self, anchor: u32) -> Iso3 {
-        match self.world_from_link.get(anchor as usize) {
-            Some(x) => *x,
-            None => self.world_from_figure,
+            self.world_from_link[*anchor as usize] * anchor_from_link
         }
     }
 
@@ -123,7 +116,7 @@ pub fn forward_kinematics(fig: &Figure, data: &mut FigureData, q: &[Real]) {
     for &(l, anchor, anchor_from_joint) in &fig.folding.moving {
         let l = l as usize;
         let joint = &fig.joints[l];
-        let world_from_joint = data.world_from_anchor(anchor) * anchor_from_joint;
+        let world_from_joint = data.world_from_link[anchor as usize] * anchor_from_joint;
         // `x` is the world pose of the frame before the current motion.
         let mut x = world_from_joint;
         for mi in joint.motions.start as usize..joint.motions.end as usize {
@@ -172,7 +165,8 @@ pub fn forward_kinematics(fig: &Figure, data: &mut FigureData, q: &[Real]) {
         data.world_from_link[l] = x * joint.joint_from_child;
     }
     for (k, &(anchor, offset)) in fig.folding.markers.iter().enumerate() {
-        data.markers[k] = (data.world_from_anchor(anchor) * nalgebra::Point3::from(offset)).coords;
+        data.markers[k] =
+            (data.world_from_link[anchor as usize] * nalgebra::Point3::from(offset)).coords;
     }
 }
 

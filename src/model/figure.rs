@@ -336,8 +336,8 @@ pub struct Figure {
 /// them on demand from the anchor's pose and the constant.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Folding {
-    /// Per link: its anchor (itself for a moving link; [`LinkDofs::ROOT`] when no ancestor
-    /// moves, i.e. the link is fixed in the figure frame) and `anchor_from_link`.
+    /// Per link: its anchor (itself for a moving link; the number of links, the figure
+    /// frame's slot in `FigureData`'s poses, when no ancestor moves) and `anchor_from_link`.
     pub placement: std::sync::Arc<[(u32, Iso3)]>,
     /// The moving links, parents first: `(link, anchor of its parent, anchor_from_joint)`,
     /// where `anchor_from_joint = anchor_from_parent · parent_from_joint`.
@@ -686,7 +686,8 @@ impl Figure {
     /// Builds [`Figure::folding`]: the anchor of every link, the moving joints placed on their
     /// anchors, and the markers re-expressed on theirs.
     fn fold(&mut self) {
-        let root = LinkDofs::ROOT;
+        // The figure frame's slot, after the links' poses (`FigureData::world_from_link`).
+        let root = self.links.len() as u32;
         let mut placement: Vec<(u32, Iso3)> = Vec::with_capacity(self.links.len());
         let mut moving = Vec::new();
         for (l, (link, joint)) in self.links.iter().zip(&self.joints).enumerate() {
