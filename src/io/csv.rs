@@ -60,7 +60,7 @@ pub fn write_csv<W: Write, I: IntoIterator<Item = Vec<Cell>>>(
 #[inline]
 fn number<'b>(v: Real, float: &'b mut zmij::Buffer, int: &'b mut itoa::Buffer) -> &'b [u8] {
     const EXACT: Real = 9_007_199_254_740_992.0; // 2^53: every integer below is exact
-    if v.trunc() == v && v.abs() < EXACT {
+    if v.fract() == 0.0 && v.abs() < EXACT {
         int.format(v as i64).as_bytes()
     } else {
         float.format_finite(v).as_bytes()

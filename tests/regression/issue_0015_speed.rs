@@ -155,7 +155,7 @@ fn issue_0015_tracking_problem_structure_covers_every_non_zero() {
             declared += rows.len();
             total += p.num_residuals();
             for r in (0..p.num_residuals()).filter(|r| !rows.contains(r)) {
-                assert_eq!(check.analytic[(r, c)], 0.0, "{}: ({r}, {c})", fig.name());
+                assert!(check.analytic[(r, c)] == 0.0, "{}: ({r}, {c})", fig.name());
                 assert!(
                     check.numeric[(r, c)].abs() < 1e-9,
                     "{}: ({r}, {c}) numeric",
