@@ -9,6 +9,7 @@ use anatomik::io::{LengthUnit, MarkerTrajectories, PointKind, UnitSource, UpAxis
 use anatomik::kinematics::forward_kinematics;
 use anatomik::math::{Iso3, Real, Vec3};
 use anatomik::model::{ModelFile, builtin_source};
+use anatomik_solvers::arrow::DenseArrow;
 use anatomik_solvers::numdiff::check_jacobian;
 
 /// The origin of the joint carrying `link`, in its parent (file units).
@@ -163,7 +164,7 @@ fn calib_jacobian_matches_finite_differences() {
         for k in 0..n {
             x[k] += 0.01 * ((k as Real) * 0.37).sin();
         }
-        let check = check_jacobian(&mut setup.problem, &x, 1e-6);
+        let check = check_jacobian(&mut DenseArrow::new(&mut setup.problem), &x, 1e-6);
         eprintln!(
             "{name}: max abs {:.2e} at {:?}, max rel {:.2e}",
             check.max_abs_error, check.max_abs_at, check.max_rel_error
@@ -471,14 +472,15 @@ fn calib_plug_in_gait_static_and_motion_pair() {
     assert_eq!(solved, n);
     // The static and the motion trial come from different sessions (the tibial wands differ by
     // 14 cm), so calibration helps less than on matched data; it must still help. Measured: static
-    // 8.03 mm, motion 48.62 mm (uncalibrated 56.86 mm); each within 5 %.
+    // 7.81 mm, motion 48.47 mm (uncalibrated 56.86 mm); each within 5 %. (With the 5 cm offset
+    // bound before issue #11: 8.03 and 48.62 mm.)
     assert!(ours < uncal, "{ours} vs {uncal}");
     assert!(
-        (cal.report.rms_mm - 8.03).abs() <= 0.05 * 8.03,
+        (cal.report.rms_mm - 7.81).abs() <= 0.05 * 7.81,
         "{}",
         cal.report.rms_mm
     );
-    assert!((ours - 48.62).abs() <= 0.05 * 48.62, "{ours}");
+    assert!((ours - 48.47).abs() <= 0.05 * 48.47, "{ours}");
 }
 
 #[test]
@@ -487,13 +489,19 @@ fn calib_plug_in_gait_trials_from_their_own_static_frame() {
     let file = builtin("anatomical");
     let set = MarkerSet::plug_in_gait();
     // Measured mean RMS over frames 0..150 (mm), calibrated on the trial's own frame 0; each
-    // must stay within 5 % of it (and below the uncalibrated fit).
+    // must stay within 5 % of it (and below the uncalibrated fit). These are the "calibrated
+    // on frame 0" column of issue #11's table, which the motion calibration must beat; they
+    // were measured with the 5 cm offset bound of that time (the default is now 15 cm), which
+    // this test keeps.
     for (name, measured_mm) in [
         ("btk_PiG_Motion3_FF.c3d", 26.15),
         ("c3dorg_s00_Vicon_pyCGM2_CGM24_Walking01.c3d", 9.87),
         ("c3dorg_s32_vicon_zerowire.c3d", 12.10),
         ("pycgm_Movement_trial.c3d", 20.52),
-        ("c3dorg_s03_gait-pig-nz.c3d", 41.59),
+        // 41.59 mm in the issue's table: the cold start of frames 0–35 then landed with the
+        // pelvis turned (only LASI and RASI on the pelvis, 130 mm RMS there); since issue #11
+        // a root with too few markers is placed by a rigid fit of the whole figure.
+        ("c3dorg_s03_gait-pig-nz.c3d", 22.00),
     ] {
         let Some(traj) = read_c3d_data(name) else {
             return;
@@ -515,7 +523,10 @@ fn calib_plug_in_gait_trials_from_their_own_static_frame() {
             &set,
             &traj.up_axis.world_from_lab(),
             frame..frame + 1,
-            &CalibrationOptions::default(),
+            &CalibrationOptions {
+                offset_bound: 0.05,
+                ..CalibrationOptions::default()
+            },
         )
         .unwrap();
         let (fig, _) = cal.model.build(name).unwrap();
@@ -610,5 +621,116 @@ fn calib_functional_hip_centres_recover_a_displaced_hip() {
             "calibrated model's hip {:.1} mm off",
             after * 1e3
         );
+    }
+}
+
+/// Issue 11: `Figure::rescale_from` (the in-place scaling a calibration runs at every
+/// evaluation) gives exactly the figure built from `scale_model`'s scaled model file, with the
+/// joint-origin corrections applied in the file before scaling. Checked by forward kinematics
+/// (every link pose and marker) at random configurations, on the built-in models and on
+/// imported OpenSim and biorbd models (coupled spline translations, rotation points).
+#[test]
+fn issue_0011_rescaled_figure_equals_the_rebuilt_scaled_file() {
+    let mut files: Vec<(String, ModelFile)> = ["anatomical", "hinge"]
+        .iter()
+        .map(|n| (n.to_string(), builtin(n)))
+        .collect();
+    if let Some(p) = crate::common::data("opensim_gait2354/gait2354_simbody.osim") {
+        files.push((
+            "gait2354".into(),
+            anatomik::io::osim::read_osim(&p).unwrap().0,
+        ));
+    }
+    if let Some(p) = crate::common::data("biorbd/walker_fixed_nomesh.bioMod") {
+        let (f, _) =
+            anatomik::io::biomod::read_biomod(&p, &anatomik::io::biomod::BiomodOptions::default())
+                .unwrap();
+        files.push(("walker".into(), f));
+    }
+    for (name, file) in &files {
+        let (generic, _) = file.build(name).unwrap();
+        let nl = generic.links().len();
+        let scales: Vec<Real> = (0..nl)
+            .map(|i| 0.85 + 0.3 * ((i * 7 % 11) as Real) / 10.0)
+            .collect();
+        // Shift the joints whose parent is a root link (the hips of the gait models).
+        let shifts: Vec<Vec3> = (0..nl)
+            .map(|i| match generic.links()[i].parent {
+                Some(p) if generic.links()[p.index()].parent.is_none() => {
+                    Vec3::new(0.01, -0.02 + 0.001 * i as Real, 0.005)
+                }
+                _ => Vec3::zeros(),
+            })
+            .collect();
+        let mut fig = generic.clone();
+        fig.rescale_from(&generic, &scales, &shifts).unwrap();
+        // The same in the file: shift, then scale.
+        let unit = match file.units.length {
+            anatomik::model::FileLength::Metres => 1.0,
+            anatomik::model::FileLength::Millimetres => 1e-3,
+        };
+        let mut shifted = file.clone();
+        for (i, l) in generic.links().iter().enumerate() {
+            if shifts[i].norm() > 0.0 {
+                let section = shifted.links.iter_mut().find(|s| s.name == l.name).unwrap();
+                let t = section.joint.frame.translation.get_or_insert([0.0; 3]);
+                for a in 0..3 {
+                    t[a] += shifts[i][a] / unit;
+                }
+            }
+        }
+        let by_name: HashMap<String, Real> = generic
+            .links()
+            .iter()
+            .zip(&scales)
+            .map(|(l, s)| (l.name.clone(), *s))
+            .collect();
+        let (rebuilt, _) = scale_model(&shifted, &by_name).build(name).unwrap();
+        let (mut d1, mut d2) = (fig.data(), rebuilt.data());
+        let mut worst = 0.0f64;
+        for trial in 0..5 {
+            let q: Vec<Real> = fig
+                .coordinates()
+                .iter()
+                .enumerate()
+                .map(|(c, co)| {
+                    let v = co.default + 0.3 * ((c * 13 + trial * 5) as Real).sin();
+                    if co.range.0.is_finite() && co.range.1.is_finite() {
+                        v.clamp(co.range.0, co.range.1)
+                    } else {
+                        v
+                    }
+                })
+                .collect();
+            forward_kinematics(&fig, &mut d1, &q);
+            forward_kinematics(&rebuilt, &mut d2, &q);
+            for l in 0..nl {
+                let id = anatomik::model::LinkId(l as u32);
+                let (a, b) = (d1.world_from_link(id), d2.world_from_link(id));
+                worst = worst.max((a.translation.vector - b.translation.vector).norm());
+                worst = worst.max(a.rotation.angle_to(&b.rotation));
+            }
+            for (a, b) in d1.markers().iter().zip(d2.markers()) {
+                worst = worst.max((a - b).norm());
+            }
+        }
+        eprintln!("{name}: rescaled vs rebuilt, worst difference {worst:.2e}");
+        assert!(worst < 1e-12, "{name}: {worst}");
+        // A figure of another structure is refused and left as it was.
+        let other = anatomik::model::Figure::builtin(if name == "hinge" {
+            "anatomical"
+        } else {
+            "hinge"
+        })
+        .unwrap();
+        let mut copy = other.clone();
+        if copy.motions().len() != generic.motions().len() || copy.links().len() != nl {
+            assert!(copy.rescale_from(&generic, &scales, &[]).is_err());
+        }
+        assert!(fig.rescale_from(&generic, &scales[..nl - 1], &[]).is_err());
+        let mut bad = scales.clone();
+        bad[0] = -1.0;
+        assert!(fig.rescale_from(&generic, &bad, &[]).is_err());
+        let _ = &mut copy;
     }
 }

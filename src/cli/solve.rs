@@ -10,7 +10,9 @@ use clap::Args;
 use anatomik::ik::{IkOptions, MarkerSet, lab_to_world, solve_trial_chunked};
 use anatomik::io::{PointKind, TimeWindow};
 use anatomik::model::BUILTIN_MODELS;
-use anatomik::report::{PathOrigin, SetupPaths, summarize, write_trial_outputs_timed};
+use anatomik::report::{
+    PathOrigin, SetupPaths, summarize, write_trial_outputs, write_trial_outputs_timed,
+};
 
 use super::model_arg::load_model;
 use super::names::unknown_builtin_or_file;
@@ -49,23 +51,18 @@ pub struct SolveArgs {
     /// sequentially.
     #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=1024))]
     jobs: u16,
-    /// A static trial (.c3d or .trc): calibrate the model on it first (its middle second, with
-    /// this command's marker set), write `<trial>_subject.toml` and `<trial>_calibration.json`
-    /// to the output folder, and solve with the calibrated model.
-    #[arg(long = "static", value_name = "STATIC")]
-    static_trial: Option<PathBuf>,
-    /// Subject mass (kg), with `--static`.
-    #[arg(long, value_name = "KG", requires = "static_trial")]
-    mass: Option<f64>,
-    /// Subject height (m), with `--static`.
-    #[arg(long, value_name = "M", requires = "static_trial")]
-    height: Option<f64>,
+    #[command(flatten)]
+    subject: super::subject::SubjectArgs,
     /// Output folder (created if needed) [default: with --setup, the folder of its
     /// output_motion_file, whose name is then the outputs' stem; else the current folder].
     #[arg(long)]
     out: Option<PathBuf>,
     #[command(flatten)]
     lab: LabArgs,
+    #[command(flatten)]
+    keypoints: Box<super::keypoints::KeypointArgs>,
+    #[command(flatten)]
+    gait: super::gait::GaitArgs,
     /// No progress bar and no summary on stdout.
     #[arg(long)]
     quiet: bool,
@@ -332,49 +329,99 @@ fn resolve_inputs(args: &SolveArgs) -> Result<Inputs> {
     })
 }
 
+/// `solve --keypoints … --cameras …`: the direct 2D fit, with the trial's 3D markers when a
+/// trial is given too.
+fn run_keypoints(args: &SolveArgs) -> Result<ExitCode> {
+    anyhow::ensure!(
+        args.setup.is_none() && args.subject.static_trial.is_none(),
+        "--keypoints cannot be combined with --setup or --static"
+    );
+    let model = args.model.clone().unwrap_or_else(|| "anatomical".into());
+    let m = load_model(&model, "--model")?;
+    let fig = &m.figure;
+    let mut notes: Vec<String> = m
+        .warnings
+        .iter()
+        .map(|w| format!("{}: {w}", m.source))
+        .collect();
+    let up = args.lab.up.map(Into::into);
+    let trial = match &args.trial {
+        Some(t) => {
+            let (traj, warnings) = read_trial(t, args.lab.units, args.lab.up)?;
+            notes.extend(warnings.iter().map(|w| format!("{}: {w}", t.display())));
+            let set = load_markerset(&args.markerset, fig, "--markerset")?;
+            let map = set.resolve(fig, &traj.labels, &args.markerset)?;
+            let lab = lab_to_world(fig, traj.up_axis, up);
+            Some((traj, map, lab.world_from_lab(), t.display().to_string()))
+        }
+        None => None,
+    };
+    let markers = trial
+        .as_ref()
+        .map(|(traj, map, wfl, _)| anatomik::ik::MixedMarkers {
+            traj,
+            map,
+            world_from_lab: wfl,
+        });
+    if markers.is_some() && args.loss != "linear" {
+        errln!("note: --loss applies per 3D marker, in millimetres, in a mixed 2D/3D fit");
+    }
+    let fit = super::keypoints::fit(fig, &args.keypoints, up, markers, args.quiet)?;
+    notes.extend(fit.notes);
+    let sol = fit.solution;
+    for w in &sol.warnings {
+        errln!("warning: {w}");
+    }
+    let stem = args.trial.as_deref().map_or(fit.stem.clone(), stem_of);
+    let trial_name = match &trial {
+        Some((_, _, _, name)) => format!("{name} + {}", fit.source),
+        None => fit.source.clone(),
+    };
+    let empty = anatomik::ik::MarkerMap {
+        pairs: Vec::new(),
+        unused_labels: Vec::new(),
+        absent_labels: Vec::new(),
+    };
+    let map = trial.as_ref().map_or(&empty, |t| &t.1);
+    let mut summary = summarize(&m.source, &trial_name, &sol, map, notes);
+    summary.calibration = Some(anatomik::report::CalibrationSummary::none(
+        "2D keypoints: the figure's segment lengths as given (--model); the landmark offsets \
+         are calibrated in the fit (docs/keypoints.md)",
+    ));
+    let out_dir = args.out.clone().unwrap_or_else(|| ".".into());
+    let out = write_trial_outputs(&out_dir, &stem, &sol, &summary)?;
+    if !args.quiet {
+        let printed = serde_json::json!({
+            "model": summary.model,
+            "trial": summary.trial,
+            "frames": summary.frames,
+            "solved": summary.solved,
+            "mean_rms_mm": summary.mean_rms_mm,
+            "cameras": summary.cameras,
+            "seconds": summary.seconds,
+            "frames_per_second": summary.frames_per_second,
+            "iterations_per_frame": summary.iterations_per_frame,
+            "unobserved_coordinates": summary.unobserved_coordinates,
+            "coordinates_on_bounds": summary.coordinates_on_bounds,
+            "outputs": [out.mot, out.csv, out.residuals, out.summary],
+        });
+        outln!("{}", serde_json::to_string_pretty(&printed)?);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 pub fn run(args: SolveArgs) -> Result<ExitCode> {
     let started = std::time::Instant::now();
+    if args.keypoints.active() {
+        return run_keypoints(&args);
+    }
     let inputs = resolve_inputs(&args)?;
     let stem = inputs.stem.clone();
-    let calibrated;
-    let model_arg = match &args.static_trial {
-        Some(st) => {
-            anyhow::ensure!(
-                args.setup.is_none(),
-                "--static calibrates with --markerset; it cannot be combined with --setup"
-            );
-            std::fs::create_dir_all(&inputs.out)
-                .with_context(|| format!("creating {}", inputs.out.display()))?;
-            let out = inputs.out.join(format!("{stem}_subject.toml"));
-            let report = inputs.out.join(format!("{stem}_calibration.json"));
-            let plan = super::calibrate::CalibrationPlan {
-                static_trial: st,
-                model: &inputs.model,
-                markerset: &args.markerset,
-                mass: args.mass,
-                height: args.height,
-                from: None,
-                to: None,
-                units: args.lab.units,
-                up: args.lab.up,
-                functional: None,
-            };
-            let cal = super::calibrate::run_plan(&plan, &out, &report)?;
-            if !args.quiet {
-                errln!(
-                    "calibrated on {}: static RMS {:.2} mm; wrote {} and {}",
-                    st.display(),
-                    cal.report.rms_mm,
-                    out.display(),
-                    report.display()
-                );
-            }
-            calibrated = out.display().to_string();
-            calibrated.as_str()
-        }
-        None => inputs.model.as_str(),
-    };
-    let m = load_model(model_arg, &inputs.model_flag)?;
+    anyhow::ensure!(
+        args.setup.is_none() || args.subject.static_trial.is_none(),
+        "--static calibrates with --markerset; it cannot be combined with --setup"
+    );
+    let m = load_model(&inputs.model, &inputs.model_flag)?;
     let fig = &m.figure;
     // The setup's plan first: its time range (unless --from/--to override it) says which
     // samples of the trial to read, and the readers read only those.
@@ -406,11 +453,12 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
             }
         },
     );
-    let (traj, warnings) = match &inputs.trial_flag {
+    let (mut traj, warnings) = match &inputs.trial_flag {
         Some(flag) => read.with_context(|| flag.clone())?,
         None => read?,
     };
     let trial = inputs.trial.display().to_string();
+    let filter = super::gait::filter(&args.gait, &mut traj, &trial)?;
     let mut notes: Vec<String> = m
         .warnings
         .iter()
@@ -437,6 +485,35 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
             args.markerset.clone(),
         ),
     };
+    // The frames first: the motion calibration fits frames of the range solved.
+    let mut range_warnings = Vec::new();
+    let frames =
+        frame_range(&traj.time, range, &mut range_warnings).with_context(|| trial.clone())?;
+    for w in range_warnings {
+        errln!("warning: {trial}: {w}");
+        notes.push(format!("{trial}: {w}"));
+    }
+    let lab = lab_to_world(fig, traj.up_axis, args.lab.up.map(Into::into));
+    let mut request = args.subject.request(args.lab.units, args.lab.up);
+    if inputs.setup.is_some() {
+        request.subject_specific =
+            Some("an OpenSim IK setup's model is subject-specific (scaled by OpenSim)".into());
+    }
+    let subject = super::subject::fit_subject(
+        &request,
+        &inputs.model,
+        fig,
+        &args.markerset,
+        &set,
+        &traj,
+        &lab.world_from_lab(),
+        frames.clone(),
+        Some((&inputs.out, &stem)),
+    )?;
+    if !args.quiet {
+        errln!("note: {}", subject.summary.line());
+    }
+    let fig = &subject.figure;
     let map = set.resolve(fig, &traj.labels, &set_name)?;
     // Model outputs stored as points (angles, powers) are not markers: no note about them.
     let unused: Vec<&str> = map
@@ -458,13 +535,6 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
             unused.join(" ")
         );
     }
-    let mut range_warnings = Vec::new();
-    let frames =
-        frame_range(&traj.time, range, &mut range_warnings).with_context(|| trial.clone())?;
-    for w in range_warnings {
-        errln!("warning: {trial}: {w}");
-        notes.push(format!("{trial}: {w}"));
-    }
     let n = frames.len();
     let bar = (!args.quiet && std::io::stderr().is_terminal() && n >= 500).then(|| {
         let b = indicatif::ProgressBar::new(n as u64);
@@ -478,16 +548,15 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
         b
     });
     let start = frames.start;
-    let lab = lab_to_world(fig, traj.up_axis, args.lab.up.map(Into::into));
     if !args.quiet {
         errln!("note: lab frame: {lab}");
     }
-    let sol = solve_trial_chunked(
+    let mut sol = solve_trial_chunked(
         fig,
         &traj,
         &map,
         &lab.world_from_lab(),
-        frames,
+        frames.clone(),
         &options,
         usize::from(args.jobs),
         &mut |f| {
@@ -508,13 +577,48 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
     for w in &sol.warnings {
         errln!("warning: {w}");
     }
+    let gait = super::gait::analyse(&args.gait, fig, &traj, &lab.world_from_lab(), &mut sol);
     let mut summary = summarize(&m.source, &trial, &sol, &map, notes);
     summary.setup = inputs.setup.map(|(_, paths)| paths);
+    summary.calibration = Some(subject.summary.clone());
+    super::subject::judge(
+        &mut summary,
+        fig,
+        &traj,
+        &map,
+        &lab.world_from_lab(),
+        &sol,
+        frames,
+        args.quiet,
+    );
     summary.lab_frame = Some(lab);
+    super::gait::record(&gait, filter, &mut summary);
     for c in &summary.coordinates_on_bounds {
         errln!("warning: {trial}: {c}");
     }
-    let out = write_trial_outputs_timed(&inputs.out, &stem, &sol, &mut summary, started)?;
+    let mut gait_notes = Vec::new();
+    let gait_files = super::gait::write_outputs(
+        &args.gait,
+        &gait,
+        fig,
+        &sol,
+        &inputs.trial,
+        &inputs.out,
+        &stem,
+        &mut gait_notes,
+    )?;
+    for n in gait_notes {
+        errln!("note: {n}");
+        summary.warnings.push(n);
+    }
+    let out = write_trial_outputs_timed(
+        &inputs.out,
+        &stem,
+        &sol,
+        &mut summary,
+        &Default::default(),
+        started,
+    )?;
     if !args.quiet {
         let mut printed = serde_json::json!({
             "model": summary.model,
@@ -531,8 +635,26 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
             "unobserved_coordinates": summary.unobserved_coordinates,
             "coordinates_on_bounds": summary.coordinates_on_bounds,
             "lab_frame": summary.lab_frame,
+            "calibration": summary.calibration.as_ref().map(|c| serde_json::json!({
+                "source": c.source,
+                "frames": c.frames,
+                "rms_mm": c.rms_mm,
+                "model_file": c.model_file,
+                "reason": c.reason,
+            })),
+            "quality": summary.quality,
             "outputs": [out.mot, out.csv, out.residuals, out.summary],
         });
+        if !gait_files.is_empty() {
+            printed["outputs"]
+                .as_array_mut()
+                .expect("an array")
+                .extend(gait_files.iter().map(|p| serde_json::json!(p)));
+        }
+        if let Some(g) = &summary.gait {
+            printed["gait_events"] = serde_json::json!(g.events.len());
+            printed["gait_cycles"] = serde_json::json!(g.cycles.len());
+        }
         if let Some(setup) = &summary.setup {
             printed["setup"] = serde_json::to_value(setup)?;
         }

@@ -6,11 +6,15 @@
 
 mod atomic;
 pub mod biomod;
+pub mod bvh;
 pub mod c3d;
+pub mod camera;
 pub mod csv;
 mod import;
+pub mod keypoints;
 mod markers;
 pub mod mot;
+pub mod opensim_scale;
 pub mod opensim_setup;
 pub mod osim;
 pub mod trc;

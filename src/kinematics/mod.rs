@@ -46,6 +46,8 @@ pub struct FigureData {
     /// the motion scaled by d(value)/d(coordinate)).
     pub(crate) dof_twist: Vec<Twist>,
     pub(crate) markers: Vec<Vec3>,
+    /// Per coupled coordinate ([`Figure::dependents`]), its value.
+    pub(crate) dependent_values: Vec<Real>,
 }
 
 impl Figure {
@@ -61,6 +63,7 @@ impl Figure {
             motion_values: vec![0.0; self.motions.len()],
             dof_twist: vec![Twist::ZERO; self.dofs.len()],
             markers: vec![Vec3::zeros(); self.markers.len()],
+            dependent_values: vec![0.0; self.dependents.len()],
         }
     }
 }
@@ -95,6 +98,11 @@ impl FigureData {
     /// Value of every motion (radians or metres), in model order.
     pub fn motion_values(&self) -> &[Real] {
         &self.motion_values
+    }
+
+    /// Value of every coupled coordinate ([`Figure::dependents`], radians or metres).
+    pub fn dependent_values(&self) -> &[Real] {
+        &self.dependent_values
     }
 }
 
@@ -163,6 +171,9 @@ pub fn forward_kinematics(fig: &Figure, data: &mut FigureData, q: &[Real]) {
         }
         data.joint_motion[l] = world_from_joint.inv_mul(&x);
         data.world_from_link[l] = x * joint.joint_from_child;
+    }
+    for (v, d) in data.dependent_values.iter_mut().zip(&fig.dependents) {
+        *v = d.law.eval(q[d.independent.index()]).0;
     }
     for (k, &(anchor, offset)) in fig.folding.markers.iter().enumerate() {
         data.markers[k] =
@@ -263,6 +274,33 @@ pub fn marker_dofs<'a>(
 ) -> impl Iterator<Item = (crate::model::CoordId, Vec3)> + 'a {
     let x = data.markers[marker.index()];
     let link = fig.markers[marker.index()].link;
+    fig.support(link)
+        .map(move |d| (fig.dofs[d].coordinate, data.dof_twist[d].velocity_at(&x)))
+}
+
+/// The non-zero Jacobian contributions of a point `x` (world) fixed on `link`: as
+/// [`marker_dofs`], for a point that is not one of the figure's markers (a marker whose offset
+/// a calibration is still moving). Requires a prior [`forward_kinematics`].
+///
+/// ```
+/// use anatomik::model::Figure;
+/// use anatomik::kinematics::{forward_kinematics, marker_dofs, point_dofs};
+/// let fig = Figure::builtin("hinge").unwrap();
+/// let mut data = fig.data();
+/// forward_kinematics(&fig, &mut data, fig.default_q().as_slice());
+/// let m = fig.marker_id("RKNE").unwrap();
+/// let link = fig.markers()[m.index()].link;
+/// let a: Vec<_> = marker_dofs(&fig, &data, m).collect();
+/// let b: Vec<_> = point_dofs(&fig, &data, link, data.marker(m)).collect();
+/// assert_eq!(a, b);
+/// ```
+#[inline]
+pub fn point_dofs<'a>(
+    fig: &'a Figure,
+    data: &'a FigureData,
+    link: LinkId,
+    x: Vec3,
+) -> impl Iterator<Item = (crate::model::CoordId, Vec3)> + 'a {
     fig.support(link)
         .map(move |d| (fig.dofs[d].coordinate, data.dof_twist[d].velocity_at(&x)))
 }

@@ -1,11 +1,14 @@
 //! Reports: trial summaries and the files a solve writes (joint curves, residuals, summary);
 //! model comparisons (paired statistics, plots, a self-contained HTML page).
 
+pub mod angles;
 mod compare;
+pub mod events;
 pub mod gait;
 mod html;
 mod outputs;
 pub mod plots;
+pub mod quality;
 mod study;
 mod summary;
 
@@ -14,6 +17,12 @@ pub use compare::{
     compare, marker_regions, summary_paragraph, t_quantile_975, to_markdown,
 };
 pub use html::{compare_html, escape_html, figure, page_end, page_start};
-pub use outputs::{TrialOutputs, write_trial_outputs, write_trial_outputs_timed};
+pub use outputs::{
+    TrialOutputOptions, TrialOutputs, write_trial_outputs, write_trial_outputs_timed,
+    write_trial_outputs_with,
+};
 pub use study::{Study, StudyMarker, StudyPair, study, study_html};
-pub use summary::{PathOrigin, SetupPaths, TrialSummary, summarize};
+pub use summary::{
+    CalibrationSummary, CameraErrors, PathOrigin, SetupPaths, TrialSummary, camera_errors,
+    summarize,
+};
