@@ -722,6 +722,8 @@ pub fn calibrate_landmarks(
         }
         figure.markers[marker.index()].offset = offset;
     }
+    // The markers re-expressed on their moving links (issue #15's folding).
+    figure.fold();
     Landmarks {
         figure,
         keypoints: lm.keypoints.clone(),

@@ -36,8 +36,10 @@ pub struct FigureData {
     /// [`FigureData::world_from_link`]), then of the figure frame (constant), so that an anchor
     /// is always an index.
     pub(crate) world_from_link: Vec<Iso3>,
-    /// The figure's folding (anchor and `anchor_from_link` per link), shared with it.
-    placement: std::sync::Arc<[(u32, Iso3)]>,
+    /// A copy of the figure's folding (anchor and `anchor_from_link` per link), refreshed
+    /// by [`forward_kinematics`] when the figure's folding changed (`fold_id`).
+    placement: Vec<(u32, Iso3)>,
+    fold_id: u64,
     /// Per joint, the motion transform `M = M_1 ⋯ M_k` (joint frame → moved frame).
     pub(crate) joint_motion: Vec<Iso3>,
     /// Per motion, its value (spherical motions: the rotation angle).
@@ -59,6 +61,7 @@ impl Figure {
                 .chain([self.world_from_figure])
                 .collect(),
             placement: self.folding.placement.clone(),
+            fold_id: self.folding.id,
             joint_motion: vec![Iso3::identity(); self.links.len()],
             motion_values: vec![0.0; self.motions.len()],
             dof_twist: vec![Twist::ZERO; self.dofs.len()],
@@ -119,6 +122,16 @@ pub fn forward_kinematics(fig: &Figure, data: &mut FigureData, q: &[Real]) {
         q.len(),
         fig.nq()
     );
+    if data.fold_id != fig.folding.id {
+        // The figure was rescaled in place (or `data` was made for a copy before): take its
+        // folding (same sizes: no allocation) and its figure frame.
+        data.placement.clear();
+        data.placement.extend_from_slice(&fig.folding.placement);
+        data.fold_id = fig.folding.id;
+        if let Some(last) = data.world_from_link.last_mut() {
+            *last = fig.world_from_figure;
+        }
+    }
     // Only the moving joints: DOF-less links are folded into each joint's placement on the
     // anchor of its parent (`Figure::folding`).
     for &(l, anchor, anchor_from_joint) in &fig.folding.moving {

@@ -359,9 +359,13 @@ pub struct Figure {
 /// them on demand from the anchor's pose and the constant.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Folding {
+    /// Which folding this is: unique per [`Figure::fold`] (clones share it, with the same
+    /// tables). A `FigureData` keeps a copy of `placement` and refreshes it in forward
+    /// kinematics when the id differs (a figure rescaled in place).
+    pub id: u64,
     /// Per link: its anchor (itself for a moving link; the number of links, the figure
     /// frame's slot in `FigureData`'s poses, when no ancestor moves) and `anchor_from_link`.
-    pub placement: std::sync::Arc<[(u32, Iso3)]>,
+    pub placement: Vec<(u32, Iso3)>,
     /// The moving links, parents first: `(link, anchor of its parent, anchor_from_joint)`,
     /// where `anchor_from_joint = anchor_from_parent · parent_from_joint`.
     pub moving: Vec<(u32, u32, Iso3)>,
@@ -371,6 +375,14 @@ pub(crate) struct Folding {
 
 /// The most entries [`Figure::flat_support`] may hold (256 KiB).
 const FLAT_SUPPORT_MAX: usize = 1 << 16;
+
+impl Folding {
+    /// A fresh [`Folding::id`].
+    fn next_id() -> u64 {
+        static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+        NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+    }
+}
 
 /// One link's entry in [`Figure::link_dofs`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -773,40 +785,38 @@ impl Figure {
     }
 
     /// Builds [`Figure::folding`]: the anchor of every link, the moving joints placed on their
-    /// anchors, and the markers re-expressed on theirs.
-    fn fold(&mut self) {
+    /// anchors, and the markers re-expressed on theirs. Called at build and again by whatever
+    /// changes a built figure's joint frames or marker offsets in place
+    /// ([`Figure::rescale_from`]); the tables are refilled in their buffers (no allocation
+    /// when the figure's shape is unchanged), under a new [`Folding::id`].
+    pub(crate) fn fold(&mut self) {
         // The figure frame's slot, after the links' poses (`FigureData::world_from_link`).
         let root = self.links.len() as u32;
-        let mut placement: Vec<(u32, Iso3)> = Vec::with_capacity(self.links.len());
-        let mut moving = Vec::new();
+        let f = &mut self.folding;
+        f.placement.clear();
+        f.moving.clear();
+        f.markers.clear();
         for (l, (link, joint)) in self.links.iter().zip(&self.joints).enumerate() {
             // The parent's anchor and `anchor_from_parent` (the figure frame for a root).
             let (anchor, anchor_from_parent) = match link.parent {
-                Some(p) => placement[p.index()],
+                Some(p) => f.placement[p.index()],
                 None => (root, Iso3::identity()),
             };
             let anchor_from_joint = anchor_from_parent * joint.parent_from_joint;
             if joint.motions.is_empty() {
-                placement.push((anchor, anchor_from_joint * joint.joint_from_child));
+                f.placement
+                    .push((anchor, anchor_from_joint * joint.joint_from_child));
             } else {
-                moving.push((l as u32, anchor, anchor_from_joint));
-                placement.push((l as u32, Iso3::identity()));
+                f.moving.push((l as u32, anchor, anchor_from_joint));
+                f.placement.push((l as u32, Iso3::identity()));
             }
         }
-        let markers = self
-            .markers
-            .iter()
-            .map(|m| {
-                let (anchor, anchor_from_link) = placement[m.link.index()];
-                let p = anchor_from_link * nalgebra::Point3::from(m.offset);
-                (anchor, p.coords)
-            })
-            .collect();
-        self.folding = Folding {
-            placement: placement.into(),
-            moving,
-            markers,
-        };
+        for m in &self.markers {
+            let (anchor, anchor_from_link) = f.placement[m.link.index()];
+            let p = anchor_from_link * nalgebra::Point3::from(m.offset);
+            f.markers.push((anchor, p.coords));
+        }
+        f.id = Folding::next_id();
     }
 
     /// The number of links forward kinematics walks: those whose joint has a motion (the

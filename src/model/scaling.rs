@@ -181,6 +181,8 @@ impl Figure {
         for (m, g) in self.markers.iter_mut().zip(&generic.markers) {
             m.offset = g.offset * scales[g.link.index()];
         }
+        // The folded links' constants and the markers on their anchors (issue #15).
+        self.fold();
         Ok(())
     }
 
