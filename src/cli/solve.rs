@@ -7,10 +7,12 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 
-use anatomik::ik::{IkOptions, MarkerSet, lab_to_world, solve_trial};
+use anatomik::ik::{IkOptions, MarkerSet, lab_to_world, solve_trial_chunked};
 use anatomik::io::{PointKind, TimeWindow};
 use anatomik::model::BUILTIN_MODELS;
-use anatomik::report::{PathOrigin, SetupPaths, summarize, write_trial_outputs};
+use anatomik::report::{
+    PathOrigin, SetupPaths, summarize, write_trial_outputs, write_trial_outputs_timed,
+};
 
 use super::model_arg::load_model;
 use super::names::unknown_builtin_or_file;
@@ -44,6 +46,12 @@ pub struct SolveArgs {
     /// scale S in millimetres (e.g. `cauchy:20` down-weights label swaps and outliers).
     #[arg(long, default_value = "linear", value_name = "LOSS[:MM]")]
     loss: String,
+    /// Threads for this one trial: the frames are solved in chunks on N threads, each chunk
+    /// cold-started 20 frames before its first (results equal the sequential solve's to the
+    /// solver's tolerance where the solution is unique). Trials under 400 frames, and 1, solve
+    /// sequentially.
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=1024))]
+    jobs: u16,
     #[command(flatten)]
     subject: super::subject::SubjectArgs,
     /// Output folder (created if needed) [default: with --setup, the folder of its
@@ -435,6 +443,7 @@ fn run_keypoints(args: &SolveArgs) -> Result<ExitCode> {
 }
 
 pub fn run(args: SolveArgs) -> Result<ExitCode> {
+    let started = std::time::Instant::now();
     if args.keypoints.active() {
         return run_keypoints(&args);
     }
@@ -581,13 +590,14 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
     if !args.quiet {
         errln!("note: lab frame: {lab}");
     }
-    let mut sol = solve_trial(
+    let mut sol = solve_trial_chunked(
         fig,
         &traj,
         &map,
         &lab.world_from_lab(),
         frames.clone(),
         &options,
+        usize::from(args.jobs),
         &mut |f| {
             if let Some(b) = &bar {
                 b.set_position((f + 1 - start) as u64);
@@ -641,7 +651,14 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
         errln!("note: {n}");
         summary.warnings.push(n);
     }
-    let out = write_trial_outputs(&inputs.out, &stem, &sol, &summary)?;
+    let out = write_trial_outputs_timed(
+        &inputs.out,
+        &stem,
+        &sol,
+        &mut summary,
+        &Default::default(),
+        started,
+    )?;
     if !args.quiet {
         let mut printed = serde_json::json!({
             "model": summary.model,
@@ -652,6 +669,8 @@ pub fn run(args: SolveArgs) -> Result<ExitCode> {
             "max_rms_mm": summary.max_rms_mm,
             "seconds": summary.seconds,
             "frames_per_second": summary.frames_per_second,
+            "process_seconds": summary.process_seconds,
+            "process_frames_per_second": summary.process_frames_per_second,
             "iterations_per_frame": summary.iterations_per_frame,
             "unobserved_coordinates": summary.unobserved_coordinates,
             "coordinates_on_bounds": summary.coordinates_on_bounds,

@@ -665,7 +665,7 @@ pub fn calibrate_landmarks(
     for (f, q) in sol.q.iter().enumerate() {
         if q.iter().all(|v| v.is_finite()) {
             crate::kinematics::forward_kinematics(fig, &mut data, q);
-            poses.push((f, links.iter().map(|l| *data.world_from_link(*l)).collect()));
+            poses.push((f, links.iter().map(|l| data.world_from_link(*l)).collect()));
         }
     }
     let mut figure = fig.clone();
@@ -722,6 +722,8 @@ pub fn calibrate_landmarks(
         }
         figure.markers[marker.index()].offset = offset;
     }
+    // The markers re-expressed on their moving links (issue #15's folding).
+    figure.fold();
     Landmarks {
         figure,
         keypoints: lm.keypoints.clone(),

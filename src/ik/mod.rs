@@ -9,6 +9,7 @@
 pub mod calibration;
 pub mod camera;
 pub mod detect;
+mod chunked;
 pub mod functional;
 pub mod keypoints;
 mod lab;
@@ -28,6 +29,7 @@ pub use calibration::{
 };
 pub use camera::{camera_in_world, triangulate};
 pub use detect::{Detection, detect_markerset};
+pub use chunked::{CHUNK_OVERLAP, solve_trial_chunked};
 pub use functional::{FunctionalCentre, functional_joint_centre};
 pub use keypoints::{
     KeypointSet, KeypointSetError, KeypointTrial, Landmarks, MixedMarkers, solve_keypoints,

@@ -71,6 +71,9 @@ pub struct TrackingProblem<'f> {
     dof_range: Vec<(u32, u32)>,
     m: usize,
     scale: Real,
+    /// Per parameter, the rows its Jacobian column can be non-zero on: the observations
+    /// whose marker moves with the coordinate, and its task ([`Problem::jacobian_rows`]).
+    column_rows: Vec<(usize, usize)>,
 }
 
 impl<'f> TrackingProblem<'f> {
@@ -133,6 +136,34 @@ impl<'f> TrackingProblem<'f> {
             0.0
         };
         let prior_rows = if prior_weight > 0.0 { free.len() } else { 0 };
+        // The declared Jacobian structure: per parameter, from the first to the last row it
+        // can touch (its markers' chains, its task, its prior row).
+        let mut column_rows = vec![(usize::MAX, 0); free.len()];
+        let mut widen = |p: usize, rows: std::ops::Range<usize>| {
+            let c: &mut (usize, usize) = &mut column_rows[p];
+            *c = (c.0.min(rows.start), c.1.max(rows.end));
+        };
+        for (o, &row) in observations.iter().zip(&row_start) {
+            let link = fig.markers()[o.marker.index()].link;
+            for d in fig.support(link) {
+                if let Some(p) = param_of[fig.dofs[d].coordinate.index()] {
+                    widen(p, row..row + o.kind.rows());
+                }
+            }
+        }
+        for (k, t) in tasks.iter().enumerate() {
+            if let Some(p) = param_of[t.coordinate.index()] {
+                widen(p, m + k..m + k + 1);
+            }
+        }
+        for p in 0..prior_rows {
+            let row = m + task_rows + p;
+            widen(p, row..row + 1);
+        }
+        let column_rows = column_rows
+            .into_iter()
+            .map(|(a, b)| if a < b { (a, b) } else { (0, 0) })
+            .collect();
         TrackingProblem {
             fig,
             data: fig.data(),
@@ -154,6 +185,7 @@ impl<'f> TrackingProblem<'f> {
             dof_range: vec![(u32::MAX, 0); fig.markers().len()],
             m: m + task_rows + prior_rows,
             scale: 0.0,
+            column_rows,
         }
     }
 
@@ -333,12 +365,9 @@ impl Problem for TrackingProblem<'_> {
         let (_, w) = self.present_weight();
         self.scale = if w > 0.0 { 1.0 / w } else { 0.0 };
         let m = self.m;
-        let mut jac = jacobian;
-        if let Some(j) = jac.as_deref_mut() {
-            j.as_mut_slice().fill(0.0); // a memset; `DMatrix::fill` loops element by element
-        }
-        // Column-major: entry (row, p) is at p·m + row.
-        let mut jac = jac.map(|j| j.as_mut_slice());
+        // The Jacobian arrives zeroed on the declared rows (`jacobian_rows`), the only ones
+        // written here. Column-major: entry (row, p) is at p·m + row.
+        let mut jac = jacobian.map(|j| j.as_mut_slice());
         if jac.is_some() {
             self.dof_cache.clear();
             self.dof_range.fill((u32::MAX, 0));
@@ -440,6 +469,11 @@ impl Problem for TrackingProblem<'_> {
             }
         }
         Ok(())
+    }
+
+    fn jacobian_rows(&self, column: usize) -> std::ops::Range<usize> {
+        let (a, b) = self.column_rows[column];
+        a..b
     }
 
     fn retract(&self, x: &DVector<Real>, step: &DVector<Real>, out: &mut DVector<Real>) {

@@ -1400,7 +1400,7 @@ impl<'f> TrialSolver<'f> {
             _ => None,
         };
         let jac = if cached.is_none() {
-            self.jac.as_mut_slice().fill(0.0); // the `Problem` contract: a zeroed Jacobian
+            anatomik_solvers::zero_jacobian(&self.problem, &mut self.jac);
             Some(&mut self.jac)
         } else {
             None

@@ -32,7 +32,14 @@ use crate::model::{Driver, Figure, Geometry, LinkId, MarkerId, MotionKind};
 /// every DOF and marker positions. Create with [`Figure::data`]; reuse across frames.
 #[derive(Clone, Debug)]
 pub struct FigureData {
+    /// World pose of every moving link (folded links' entries are unused: see
+    /// [`FigureData::world_from_link`]), then of the figure frame (constant), so that an anchor
+    /// is always an index.
     pub(crate) world_from_link: Vec<Iso3>,
+    /// A copy of the figure's folding (anchor and `anchor_from_link` per link), refreshed
+    /// by [`forward_kinematics`] when the figure's folding changed (`fold_id`).
+    placement: Vec<(u32, Iso3)>,
+    fold_id: u64,
     /// Per joint, the motion transform `M = M_1 ⋯ M_k` (joint frame → moved frame).
     pub(crate) joint_motion: Vec<Iso3>,
     /// Per motion, its value (spherical motions: the rotation angle).
@@ -52,7 +59,12 @@ impl Figure {
     /// A fresh [`FigureData`] sized for this figure.
     pub fn data(&self) -> FigureData {
         FigureData {
-            world_from_link: vec![Iso3::identity(); self.links.len()],
+            world_from_link: (0..self.links.len())
+                .map(|_| Iso3::identity())
+                .chain([self.world_from_figure])
+                .collect(),
+            placement: self.folding.placement.clone(),
+            fold_id: self.folding.id,
             joint_motion: vec![Iso3::identity(); self.links.len()],
             motion_values: vec![0.0; self.motions.len()],
             dof_twist: vec![Twist::ZERO; self.dofs.len()],
@@ -64,9 +76,15 @@ impl Figure {
 }
 
 impl FigureData {
-    /// World pose of a link (after [`forward_kinematics`]).
-    pub fn world_from_link(&self, link: LinkId) -> &Iso3 {
-        &self.world_from_link[link.index()]
+    /// World pose of a link (after [`forward_kinematics`]). A folded (DOF-less) link's pose is
+    /// composed here from its anchor's and a constant, so every link has one.
+    pub fn world_from_link(&self, link: LinkId) -> Iso3 {
+        let (anchor, anchor_from_link) = &self.placement[link.index()];
+        if *anchor == link.0 {
+            self.world_from_link[link.index()]
+        } else {
+            self.world_from_link[*anchor as usize] * anchor_from_link
+        }
     }
 
     /// The motion transform of the joint carrying `link`, in its joint frame.
@@ -136,12 +154,22 @@ pub fn forward_kinematics(fig: &Figure, data: &mut FigureData, q: &[Real]) {
         let r = Vec3::new(q[a.index()], q[b.index()], q[c.index()]);
         data.elevations[k] = elevation_of(&r, &src.axis);
     }
-    for (l, joint) in fig.joints.iter().enumerate() {
-        let world_from_parent = match fig.links[l].parent {
-            Some(p) => data.world_from_link[p.index()],
-            None => fig.world_from_figure,
-        };
-        let world_from_joint = world_from_parent * joint.parent_from_joint;
+    if data.fold_id != fig.folding.id {
+        // The figure was rescaled in place (or `data` was made for a copy before): take its
+        // folding (same sizes: no allocation) and its figure frame.
+        data.placement.clear();
+        data.placement.extend_from_slice(&fig.folding.placement);
+        data.fold_id = fig.folding.id;
+        if let Some(last) = data.world_from_link.last_mut() {
+            *last = fig.world_from_figure;
+        }
+    }
+    // Only the moving joints: DOF-less links are folded into each joint's placement on the
+    // anchor of its parent (`Figure::folding`).
+    for &(l, anchor, anchor_from_joint) in &fig.folding.moving {
+        let l = l as usize;
+        let joint = &fig.joints[l];
+        let world_from_joint = data.world_from_link[anchor as usize] * anchor_from_joint;
         // `x` is the world pose of the frame before the current motion.
         let mut x = world_from_joint;
         for mi in joint.motions.start as usize..joint.motions.end as usize {
@@ -203,9 +231,9 @@ pub fn forward_kinematics(fig: &Figure, data: &mut FigureData, q: &[Real]) {
     for (v, d) in data.dependent_values.iter_mut().zip(&fig.dependents) {
         *v = d.law.eval(q[d.independent.index()]).0;
     }
-    for (k, m) in fig.markers.iter().enumerate() {
+    for (k, &(anchor, offset)) in fig.folding.markers.iter().enumerate() {
         data.markers[k] =
-            (data.world_from_link[m.link.index()] * nalgebra::Point3::from(m.offset)).coords;
+            (data.world_from_link[anchor as usize] * nalgebra::Point3::from(offset)).coords;
     }
 }
 

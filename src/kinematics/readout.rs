@@ -72,7 +72,7 @@ fn readout_transform(r: &Readout, data: &FigureData, link: LinkId) -> Iso3 {
         None => *data.joint_motion(link),
         Some(reference) => data
             .world_from_link(reference)
-            .inv_mul(data.world_from_link(link)),
+            .inv_mul(&data.world_from_link(link)),
     }
 }
 

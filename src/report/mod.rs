@@ -18,7 +18,8 @@ pub use compare::{
 };
 pub use html::{compare_html, escape_html, figure, page_end, page_start};
 pub use outputs::{
-    TrialOutputOptions, TrialOutputs, write_trial_outputs, write_trial_outputs_with,
+    TrialOutputOptions, TrialOutputs, write_trial_outputs, write_trial_outputs_timed,
+    write_trial_outputs_with,
 };
 pub use study::{Study, StudyMarker, StudyPair, study, study_html};
 pub use summary::{

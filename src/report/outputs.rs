@@ -82,6 +82,52 @@ pub fn write_trial_outputs_with(
     summary: &TrialSummary,
     options: &TrialOutputOptions,
 ) -> std::io::Result<TrialOutputs> {
+    let out = write_curves(dir, stem, sol, options)?;
+    write_summary(&out, summary)?;
+    Ok(out)
+}
+
+/// As [`write_trial_outputs_with`], and records the whole-process time in the summary
+/// ([`TrialSummary::process_seconds`]): from `started` to the other three files written.
+///
+/// # Errors
+/// I/O errors, with the path in the message.
+pub fn write_trial_outputs_timed(
+    dir: &Path,
+    stem: &str,
+    sol: &TrialSolution,
+    summary: &mut TrialSummary,
+    options: &TrialOutputOptions,
+    started: std::time::Instant,
+) -> std::io::Result<TrialOutputs> {
+    let out = write_curves(dir, stem, sol, options)?;
+    let seconds = started.elapsed().as_secs_f64();
+    summary.process_seconds = Some(seconds);
+    summary.process_frames_per_second = (seconds > 0.0).then(|| sol.frames.len() as Real / seconds);
+    write_summary(&out, summary)?;
+    Ok(out)
+}
+
+fn io_context(p: &Path, e: std::io::Error) -> std::io::Error {
+    std::io::Error::new(e.kind(), format!("{}: {e}", p.display()))
+}
+
+/// The summary file of [`write_trial_outputs`].
+fn write_summary(out: &TrialOutputs, summary: &TrialSummary) -> std::io::Result<()> {
+    let json = serde_json::to_string_pretty(summary).map_err(std::io::Error::other)?;
+    write_atomic(&out.summary, |w| {
+        std::io::Write::write_all(w, json.as_bytes())
+    })
+    .map_err(|e| io_context(&out.summary, e))
+}
+
+/// The `.mot`, the joint-curve CSV and the residuals of [`write_trial_outputs_with`].
+fn write_curves(
+    dir: &Path,
+    stem: &str,
+    sol: &TrialSolution,
+    options: &TrialOutputOptions,
+) -> std::io::Result<TrialOutputs> {
     std::fs::create_dir_all(dir)?;
     let out = TrialOutputs {
         mot: dir.join(format!("{stem}.mot")),
@@ -89,9 +135,7 @@ pub fn write_trial_outputs_with(
         residuals: dir.join(format!("{stem}_residuals.csv")),
         summary: dir.join(format!("{stem}_summary.json")),
     };
-    let ctx = |p: &Path, e: std::io::Error| {
-        std::io::Error::new(e.kind(), format!("{}: {e}", p.display()))
-    };
+    let ctx = io_context;
 
     // .mot: primary coordinates of solved frames, then the coupled coordinates (OpenSim's IK
     // writes every coordinate of the model); with `secondary_in_mot`, every secondary motion.
@@ -221,11 +265,5 @@ pub fn write_trial_outputs_with(
     });
     write_atomic(&out.residuals, |w| write_csv(w, &header, rows))
         .map_err(|e| ctx(&out.residuals, e))?;
-
-    let json = serde_json::to_string_pretty(summary).map_err(std::io::Error::other)?;
-    write_atomic(&out.summary, |w| {
-        std::io::Write::write_all(w, json.as_bytes())
-    })
-    .map_err(|e| ctx(&out.summary, e))?;
     Ok(out)
 }

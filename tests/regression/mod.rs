@@ -3,6 +3,7 @@
 mod issue_0010_cli;
 mod issue_0010_hangs;
 mod issue_0010_sanity;
+mod issue_0015_speed;
 mod issue_0016_angles;
 mod issue_0016_c3d_writeback;
 mod issue_0016_couplers;

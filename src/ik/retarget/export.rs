@@ -128,7 +128,7 @@ pub fn figure_bvh(
         let w = data.world_from_link(LinkId(l as u32));
         match fig.links()[l].parent {
             Some(p) => data.world_from_link(p).inverse() * w,
-            None => *w,
+            None => w,
         }
     };
     let mut joints = Vec::with_capacity(nl);
