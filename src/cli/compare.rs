@@ -15,7 +15,7 @@ use anatomik::io::write_bytes_atomic;
 use anatomik::model::Figure;
 use anatomik::report::gait::{cycles, heel_strikes};
 use anatomik::report::{
-    Comparison, ModelRun, Region, TrialSummary, compare, compare_html, marker_regions, plots,
+    Comparison, ModelRun, Region, TrialSummary, compare, compare_html_with, marker_regions, plots,
     summarize, to_markdown, write_trial_outputs,
 };
 
@@ -192,6 +192,9 @@ pub struct Solved {
     pub solution: TrialSolution,
     /// Its summary.
     pub summary: TrialSummary,
+    /// For a BVH retarget: the landmark targets `map` points into (else the trial's
+    /// trajectories).
+    pub targets: Option<MarkerTrajectories>,
 }
 
 /// The short name of a `--model` argument.
@@ -262,6 +265,7 @@ fn retarget_with(
         map,
         solution,
         summary,
+        targets: Some(targets),
     })
 }
 
@@ -355,6 +359,7 @@ pub fn solve_with(
         map,
         solution,
         summary,
+        targets: None,
     })
 }
 
@@ -571,8 +576,16 @@ pub fn compare_trial(
         .into_iter()
         .map(|(_, caption, svg)| (caption, svg))
         .collect();
+    // The 3D view; a trial it cannot show still gets its report.
+    let view = match super::view::view_of(&plan.trial.display().to_string(), &solved, &read) {
+        Ok(v) => Some(anatomik::report::view::view_section(&v)),
+        Err(e) => {
+            errln!("warning: {}: no 3D view in report.html: {e:#}", plan.trial.display());
+            None
+        }
+    };
     let html = out.join("report.html");
-    write_bytes_atomic(&html, compare_html(&c, &captions).as_bytes())
+    write_bytes_atomic(&html, compare_html_with(&c, &captions, view.as_deref()).as_bytes())
         .with_context(|| format!("writing {}", html.display()))?;
     let json = out.join("compare.json");
     write_bytes_atomic(&json, serde_json::to_string_pretty(&c)?.as_bytes())

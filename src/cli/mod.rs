@@ -25,6 +25,7 @@ mod solve;
 mod subject;
 mod synth;
 mod trial_arg;
+mod view;
 
 /// Fit anatomical figure models to motion capture.
 #[derive(Parser, Debug)]
@@ -52,6 +53,8 @@ enum Command {
     Synth(synth::SynthArgs),
     /// Evaluate a model at a configuration: link poses, markers, secondary motions, Jacobian.
     Pose(pose::PoseArgs),
+    /// Write the interactive 3D view (`view.html`) of a trial or of a solve's or compare's outputs.
+    View(view::ViewArgs),
     /// Work with model files.
     #[command(subcommand)]
     Model(model_cmd::ModelCommand),
@@ -69,6 +72,7 @@ pub fn main() -> ExitCode {
         Command::Retarget(a) => retarget::run(a),
         Command::Synth(a) => synth::run(a),
         Command::Pose(a) => pose::run(a),
+        Command::View(a) => view::run(a),
         Command::Model(c) => model_cmd::run(c),
     };
     match result {

@@ -87,6 +87,12 @@ pub fn figure(caption: &str, svg: &str) -> String {
 /// `report.html` of one comparison: the summary, the models table, per-region and per-marker
 /// differences, then the plots (`(caption, svg)` pairs), all inline.
 pub fn compare_html(c: &Comparison, plots: &[(String, String)]) -> String {
+    compare_html_with(c, plots, None)
+}
+
+/// [`compare_html`] with the 3D view ([`view_section`](super::view::view_section)) under its
+/// own heading, before the plots.
+pub fn compare_html_with(c: &Comparison, plots: &[(String, String)], view: Option<&str>) -> String {
     let mut s = page_start(&format!("Model comparison: {}", c.trial));
     s.push_str(&format!(
         "<p class=\"summary\">{}</p>\n",
@@ -149,6 +155,10 @@ pub fn compare_html(c: &Comparison, plots: &[(String, String)]) -> String {
             ));
         }
         s.push_str("</table>\n");
+    }
+    if let Some(v) = view {
+        s.push_str("<h2>3D view</h2>\n");
+        s.push_str(v);
     }
     s.push_str("<h2>Plots</h2>\n");
     for (caption, svg) in plots {

@@ -1,5 +1,6 @@
 //! Reports: trial summaries and the files a solve writes (joint curves, residuals, summary);
-//! model comparisons (paired statistics, plots, a self-contained HTML page).
+//! model comparisons (paired statistics, plots, a self-contained HTML page); the interactive 3D
+//! view of a solved trial (`view`).
 
 pub mod angles;
 mod compare;
@@ -11,12 +12,13 @@ pub mod plots;
 pub mod quality;
 mod study;
 mod summary;
+pub mod view;
 
 pub use compare::{
     Comparison, MarkerDiff, ModelResult, ModelRun, PairComparison, PairedStat, Region, RegionDiff,
     compare, marker_regions, summary_paragraph, t_quantile_975, to_markdown,
 };
-pub use html::{compare_html, escape_html, figure, page_end, page_start};
+pub use html::{compare_html, compare_html_with, escape_html, figure, page_end, page_start};
 pub use outputs::{
     TrialOutputOptions, TrialOutputs, write_trial_outputs, write_trial_outputs_with,
 };
