@@ -26,3 +26,4 @@ mod opensim_oracle;
 mod regression;
 mod report_browser;
 mod retarget;
+mod view;

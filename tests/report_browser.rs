@@ -11,7 +11,7 @@ use crate::compare::{BUNDLED, tmp};
 
 const CHROMIUM: &str = "/usr/bin/chromium";
 
-fn chromium() -> Option<&'static Path> {
+pub fn chromium() -> Option<&'static Path> {
     if Path::new(CHROMIUM).is_file() {
         Some(Path::new(CHROMIUM))
     } else {

@@ -580,13 +580,19 @@ pub fn compare_trial(
     let view = match super::view::view_of(&plan.trial.display().to_string(), &solved, &read) {
         Ok(v) => Some(anatomik::report::view::view_section(&v)),
         Err(e) => {
-            errln!("warning: {}: no 3D view in report.html: {e:#}", plan.trial.display());
+            errln!(
+                "warning: {}: no 3D view in report.html: {e:#}",
+                plan.trial.display()
+            );
             None
         }
     };
     let html = out.join("report.html");
-    write_bytes_atomic(&html, compare_html_with(&c, &captions, view.as_deref()).as_bytes())
-        .with_context(|| format!("writing {}", html.display()))?;
+    write_bytes_atomic(
+        &html,
+        compare_html_with(&c, &captions, view.as_deref()).as_bytes(),
+    )
+    .with_context(|| format!("writing {}", html.display()))?;
     let json = out.join("compare.json");
     write_bytes_atomic(&json, serde_json::to_string_pretty(&c)?.as_bytes())
         .with_context(|| format!("writing {}", json.display()))?;

@@ -52,9 +52,24 @@ pub struct ViewArgs {
     quiet: bool,
 }
 
-/// The trial and the models a solve's or compare's output folder names.
-fn from_outputs(dir: &Path) -> Result<(PathBuf, Vec<String>)> {
-    let model_arg = |source: &str| source.strip_prefix("builtin:").unwrap_or(source).to_string();
+/// The trial a solve's or compare's output folder names, and its models as `(name, model
+/// argument)`: the calibrated model the run wrote (`<stem>_<model>_subject.toml`, solved as it
+/// is) where there is one, else the model it names.
+fn from_outputs(dir: &Path) -> Result<(PathBuf, Vec<(String, String)>)> {
+    let model_arg = |source: &str| {
+        source
+            .strip_prefix("builtin:")
+            .unwrap_or(source)
+            .to_string()
+    };
+    let calibrated = |prefix: &str, fallback: String| {
+        let p = dir.join(format!("{prefix}_subject.toml"));
+        if p.is_file() {
+            p.display().to_string()
+        } else {
+            fallback
+        }
+    };
     let compare = dir.join("compare.json");
     if compare.is_file() {
         let text = std::fs::read_to_string(&compare)
@@ -64,20 +79,30 @@ fn from_outputs(dir: &Path) -> Result<(PathBuf, Vec<String>)> {
         let trial = v["trial"]
             .as_str()
             .with_context(|| format!("{}: no \"trial\"", compare.display()))?;
-        let models: Vec<String> = v["models"]
+        let stem = super::compare::trial_stem(Path::new(trial));
+        let models: Vec<(String, String)> = v["models"]
             .as_array()
             .map(|a| {
                 a.iter()
-                    .filter_map(|m| m["source"].as_str().map(model_arg))
+                    .filter_map(|m| {
+                        let (name, source) = (m["name"].as_str()?, m["source"].as_str()?);
+                        Some((
+                            name.to_string(),
+                            calibrated(&format!("{stem}_{name}"), model_arg(source)),
+                        ))
+                    })
                     .collect()
             })
             .unwrap_or_default();
         if models.is_empty() {
-            bail!("{}: no \"models\" with a \"source\"", compare.display());
+            bail!(
+                "{}: no \"models\" with a name and a source",
+                compare.display()
+            );
         }
         return Ok((PathBuf::from(trial), models));
     }
-    let mut trials: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    let mut trials: BTreeMap<String, Vec<(String, String)>> = BTreeMap::new();
     let entries =
         std::fs::read_dir(dir).with_context(|| format!("reading the folder {}", dir.display()))?;
     let mut names: Vec<PathBuf> = entries
@@ -90,16 +115,19 @@ fn from_outputs(dir: &Path) -> Result<(PathBuf, Vec<String>)> {
         .collect();
     names.sort();
     for p in names {
-        let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
+        let text =
+            std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
         let v: serde_json::Value =
             serde_json::from_str(&text).with_context(|| format!("{}: not JSON", p.display()))?;
         let (Some(trial), Some(model)) = (v["trial"].as_str(), v["model"].as_str()) else {
             bail!("{}: no \"trial\" and \"model\"", p.display());
         };
-        trials
-            .entry(trial.to_string())
-            .or_default()
-            .push(model_arg(model));
+        let file = p.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+        let prefix = file.trim_end_matches("_summary.json");
+        trials.entry(trial.to_string()).or_default().push((
+            super::compare::model_name(&model_arg(model)),
+            calibrated(prefix, model_arg(model)),
+        ));
     }
     match trials.len() {
         0 => bail!(
@@ -148,10 +176,15 @@ pub fn run(args: ViewArgs) -> Result<ExitCode> {
     } else {
         (args.input.clone(), Vec::new(), PathBuf::from("."))
     };
-    let models: Vec<String> = if let Some(m) = &args.model {
-        vec![m.clone()]
+    let named = |m: &Vec<String>| -> Vec<(String, String)> {
+        m.iter()
+            .map(|a| (super::compare::model_name(a), a.clone()))
+            .collect()
+    };
+    let models: Vec<(String, String)> = if let Some(m) = &args.model {
+        named(&vec![m.clone()])
     } else if !args.compare.is_empty() {
-        args.compare.clone()
+        named(&args.compare)
     } else if !recorded.is_empty() {
         recorded
     } else {
@@ -172,8 +205,10 @@ pub fn run(args: ViewArgs) -> Result<ExitCode> {
     };
     let read = read_plan_trial(&plan)?;
     let mut solved = Vec::new();
-    for m in &models {
-        solved.push(solve_with(m, &plan, &read, None, &mut |_| {})?);
+    for (name, arg) in &models {
+        let mut s = solve_with(arg, &plan, &read, None, &mut |_| {})?;
+        s.name = name.clone();
+        solved.push(s);
     }
     let view = view_of(&trial.display().to_string(), &solved, &read)
         .with_context(|| format!("the view of {}", trial.display()))?;

@@ -48,7 +48,9 @@ pub enum ViewError {
     #[error("the view needs at least one solved model")]
     NoRun,
     /// The runs do not cover the same frames.
-    #[error("model {model} has {frames} frames, model {first} {first_frames}: a view shows one timeline")]
+    #[error(
+        "model {model} has {frames} frames, model {first} {first_frames}: a view shows one timeline"
+    )]
     FrameMismatch {
         /// The first model.
         first: String,
@@ -60,7 +62,9 @@ pub enum ViewError {
         frames: usize,
     },
     /// A solution's frame is not in its trajectories.
-    #[error("model {model}: solution frame {frame} is not in the trajectories (first sample {first}, {samples} samples)")]
+    #[error(
+        "model {model}: solution frame {frame} is not in the trajectories (first sample {first}, {samples} samples)"
+    )]
     FrameOutside {
         /// The model.
         model: String,
@@ -138,7 +142,7 @@ pub struct ViewCurve {
     pub name: String,
     /// `deg` or `m`.
     pub unit: String,
-    /// `f32` little-endian per frame (NaN where unsolved), base64.
+    /// `f32` little-endian per frame (NaN where unsolved), gzip + base64.
     pub values: String,
 }
 
@@ -167,7 +171,7 @@ pub struct ViewModel {
     /// Marker labels (columns of `measured`, `markers`, `errors`).
     pub labels: Vec<String>,
     /// Frames × links × 7 `int16` (x, y, z quantised, then the quaternion x, y, z, w × 32767),
-    /// base64 little-endian. Missing (unsolved) = −32768.
+    /// little-endian, gzip + base64. Missing (unsolved) = −32768.
     pub poses: String,
     /// Frames × labels × 3 `int16`, the measured markers in the world, quantised.
     pub measured: String,
@@ -187,7 +191,7 @@ pub struct ViewModel {
     /// The drawn axes.
     pub axes: Vec<ViewAxis>,
     /// Frames × axes × 6 `f64` little-endian (a point on the axis, the unit direction; world,
-    /// metres, not quantised), base64. NaN where unsolved.
+    /// metres, not quantised), gzip + base64. NaN where unsolved.
     pub axis_data: String,
     /// The primary coordinates of the drawn axes, for the curves under the view.
     pub curves: Vec<ViewCurve>,
@@ -315,6 +319,32 @@ fn hex((r, g, b): (u8, u8, u8)) -> String {
 fn b64(bytes: &[u8]) -> String {
     use base64::Engine;
     base64::engine::general_purpose::STANDARD.encode(bytes)
+}
+
+/// A binary field as the page holds it: gzip (which the browser's `DecompressionStream`
+/// inflates), then base64.
+fn pack(bytes: &[u8]) -> String {
+    use std::io::Write;
+    let mut z = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
+    z.write_all(bytes).expect("writing to memory");
+    b64(&z.finish().expect("writing to memory"))
+}
+
+/// The bytes of a binary field of a [`View`] (base64 of gzip; tests, tools).
+///
+/// # Errors
+/// When the text is not base64 of a gzip stream.
+pub fn unpack(s: &str) -> Result<Vec<u8>, String> {
+    use base64::Engine;
+    use std::io::Read;
+    let z = base64::engine::general_purpose::STANDARD
+        .decode(s)
+        .map_err(|e| e.to_string())?;
+    let mut out = Vec::new();
+    flate2::read::GzDecoder::new(z.as_slice())
+        .read_to_end(&mut out)
+        .map_err(|e| format!("not gzip: {e}"))?;
+    Ok(out)
 }
 
 /// What [`build`] computes per run before quantising.
@@ -480,16 +510,16 @@ pub fn build(title: &str, runs: &[ViewRun]) -> Result<View, ViewError> {
             colour: hex(super::plots::model_colour(i)),
             links: links(r.figure),
             labels,
-            poses: b64(&poses),
-            measured: b64(&measured),
-            markers: b64(&markers),
-            errors: b64(&errors),
+            poses: pack(&poses),
+            measured: pack(&measured),
+            markers: pack(&markers),
+            errors: pack(&errors),
             rms_mm,
             marker_rms_mm: marker_rms.iter().map(|v| v.map(|v| v as f32)).collect(),
             poor,
             swaps,
             axes: axes.into_iter().map(|(_, _, a)| a).collect(),
-            axis_data: b64(&axis_data),
+            axis_data: pack(&axis_data),
             curves,
         });
     }
@@ -540,19 +570,10 @@ fn curves(s: &TrialSolution, axes: &[(LinkId, crate::model::CoordId, ViewAxis)])
         out.push(ViewCurve {
             name: a.coordinate.clone(),
             unit: if angle { "deg" } else { "m" }.into(),
-            values: b64(&bytes),
+            values: pack(&bytes),
         });
     }
     out
-}
-
-/// Decodes a base64 field of a [`View`] (tests, tools).
-///
-/// # Errors
-/// When the text is not base64.
-pub fn decode_base64(s: &str) -> Result<Vec<u8>, base64::DecodeError> {
-    use base64::Engine;
-    base64::engine::general_purpose::STANDARD.decode(s)
 }
 
 /// The axes of a model at frame `f` from its `axis_data` ([`ViewModel::axis_data`]): per axis
@@ -561,7 +582,7 @@ pub fn decode_base64(s: &str) -> Result<Vec<u8>, base64::DecodeError> {
 /// # Errors
 /// When the field is not base64 or too short.
 pub fn decode_axes(m: &ViewModel, f: usize) -> Result<Vec<(Vec3, Vec3)>, String> {
-    let bytes = decode_base64(&m.axis_data).map_err(|e| e.to_string())?;
+    let bytes = unpack(&m.axis_data)?;
     let n = m.axes.len();
     let start = f * n * 48;
     let chunk = bytes
@@ -581,11 +602,11 @@ pub fn decode_axes(m: &ViewModel, f: usize) -> Result<Vec<(Vec3, Vec3)>, String>
 /// # Errors
 /// When the page holds no view or its JSON does not parse.
 pub fn view_from_html(html: &str) -> Result<View, String> {
-    let start_tag = format!("<script type=\"application/json\" id=\"{}\">", page::DATA_ID);
-    let a = html
-        .find(&start_tag)
-        .ok_or("the page holds no view data")?
-        + start_tag.len();
+    let start_tag = format!(
+        "<script type=\"application/json\" id=\"{}\">",
+        page::DATA_ID
+    );
+    let a = html.find(&start_tag).ok_or("the page holds no view data")? + start_tag.len();
     let b = html[a..]
         .find("</script>")
         .ok_or("the view data is not closed")?

@@ -10,16 +10,18 @@ const N = view.time.length;
 const Q = view.quantisation;
 const MISSING = -32768;
 
-function bytes(s) {
+// A binary field: base64 of gzip, inflated by the browser.
+async function bytes(s) {
   const bin = atob(s);
   const u = new Uint8Array(bin.length);
   for (let i = 0; i < bin.length; i++) u[i] = bin.charCodeAt(i);
-  return u.buffer;
+  const stream = new Blob([u]).stream().pipeThrough(new DecompressionStream('gzip'));
+  return new Response(stream).arrayBuffer();
 }
-const i16 = (s) => new Int16Array(bytes(s));
-const u16 = (s) => new Uint16Array(bytes(s));
-const f64 = (s) => new Float64Array(bytes(s));
-const f32 = (s) => new Float32Array(bytes(s));
+const i16 = async (s) => new Int16Array(await bytes(s));
+const u16 = async (s) => new Uint16Array(await bytes(s));
+const f64 = async (s) => new Float64Array(await bytes(s));
+const f32 = async (s) => new Float32Array(await bytes(s));
 function el(tag, cls, text) {
   const e = document.createElement(tag);
   if (cls) e.className = cls;
@@ -73,7 +75,7 @@ scene.add(new THREE.HemisphereLight(0xffffff, 0x777777, 2.2));
 const sun = new THREE.DirectionalLight(0xffffff, 1.6);
 sun.position.set(3, 6, 2);
 scene.add(sun);
-const grid = new THREE.GridHelper(40, 80, 0xb0b0b0, 0xd8d8d8);
+const grid = new THREE.GridHelper(40, 80, 0x9a9a9a, 0xc4c4c4);
 grid.position.y = view.floor_y - Q.origin[1];
 scene.add(grid);
 
@@ -117,7 +119,7 @@ function errorColour(mm, c) {
   return c;
 }
 
-const models = view.models.map((m, k) => {
+const models = await Promise.all(view.models.map(async (m, k) => {
   const g = new THREE.Group();
   scene.add(g);
   const colour = new THREE.Color(m.colour);
@@ -157,10 +159,10 @@ const models = view.models.map((m, k) => {
   const poor = new Set(m.poor);
   return {
     m, k, g, bones, joints, measured, modelMarkers, halo, swapHalo, lines, markerGroup, axes, poor,
-    poses: i16(m.poses), meas: i16(m.measured), mark: i16(m.markers), err: u16(m.errors),
-    axisData: f64(m.axis_data), curves: m.curves.map((c) => ({ ...c, v: f32(c.values) })),
+    poses: await i16(m.poses), meas: await i16(m.measured), mark: await i16(m.markers), err: await u16(m.errors),
+    axisData: await f64(m.axis_data), curves: await Promise.all(m.curves.map(async (c) => ({ ...c, v: await f32(c.values) }))),
   };
-});
+}));
 
 // ---- legend --------------------------------------------------------------------------------------
 for (const md of models) {
@@ -273,7 +275,7 @@ function followTarget(f) {
   tmpA.y = Math.max(tmpA.y, grid.position.y + 0.6);
   if (!haveFollowed) {
     controls.target.copy(tmpA);
-    camera.position.copy(tmpA).add(new THREE.Vector3(2.3, 0.5, 2.6));
+    camera.position.copy(tmpA).add(new THREE.Vector3(1.7, 0.35, 1.9));
     haveFollowed = true;
   } else if (follow.checked) {
     tmpB.subVectors(tmpA, followed);
