@@ -554,7 +554,7 @@ fn issue_18_a_3000_frame_two_model_page_stays_under_10_mb() {
         view.quantisation.step_m
     );
     assert!(mb < 10.0, "{mb:.2} MB");
-    assert_eq!(view.quantisation.step_m, 1e-3);
+    assert!((view.quantisation.step_m - 1e-3).abs() < 1e-15);
     // The quantised markers round-trip within the stated bound (half a step).
     let m = &view.models[1];
     let codes = anatomik::report::view::unpack(&m.measured).unwrap();

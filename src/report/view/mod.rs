@@ -243,7 +243,7 @@ pub fn joint_axis(
         }
     }
     let w2 = t.angular.norm_squared();
-    if !(w2 > 1e-24) {
+    if w2.is_nan() || w2 <= 1e-24 {
         return None;
     }
     let x = data.world_from_link(joint).translation.vector;

@@ -124,7 +124,7 @@ mod tests {
         e.add(&Vec3::new(-3.0, 0.0, 1.0));
         e.add(&Vec3::new(9.0, 1.9, -2.0));
         let q = e.quantisation().unwrap();
-        assert_eq!(q.step_m, 1e-3);
+        assert!((q.step_m - 1e-3).abs() < 1e-15);
         let mut out = Vec::new();
         let p = Vec3::new(1.23456, 0.98765, -0.5555);
         q.push_point(&mut out, Some(&p));
@@ -142,7 +142,7 @@ mod tests {
         e.add(&Vec3::new(-50.0, 0.0, 0.0));
         e.add(&Vec3::new(50.0, 0.0, 0.0));
         let q = e.quantisation().unwrap();
-        assert_eq!(q.step_m, 2e-3);
+        assert!((q.step_m - 2e-3).abs() < 1e-15);
         assert_eq!(q.code(50.0, 0), 25000);
     }
 }

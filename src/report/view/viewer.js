@@ -272,10 +272,11 @@ let haveFollowed = false;
 function followTarget(f) {
   const md = models[0];
   if (!md || !linkPosition(md, f, 0, tmpA)) return;
-  tmpA.y = Math.max(tmpA.y, grid.position.y + 0.6);
+  // aim between the root and the floor, so that the whole figure is in view
+  tmpA.y = Math.max(grid.position.y + 0.45, (tmpA.y + grid.position.y) / 2 + 0.1);
   if (!haveFollowed) {
     controls.target.copy(tmpA);
-    camera.position.copy(tmpA).add(new THREE.Vector3(1.7, 0.35, 1.9));
+    camera.position.copy(tmpA).add(new THREE.Vector3(1.9, 0.45, 2.1));
     haveFollowed = true;
   } else if (follow.checked) {
     tmpB.subVectors(tmpA, followed);
