@@ -1,6 +1,6 @@
 //! Self-contained HTML reports: inline SVG plots, tables and the summary paragraph, with no
-//! external resource (no script, no stylesheet link, no font), so that a report opens offline
-//! and can be mailed as one file.
+//! external resource (no stylesheet link, no font; the 3D view's scripts are inline, see
+//! [`view`](super::view)), so that a report opens offline and can be mailed as one file.
 
 use super::compare::{Comparison, PairedStat};
 use crate::math::Real;
