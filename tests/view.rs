@@ -275,6 +275,10 @@ fn issue_18_view_of_subject01_compare_output_opens_in_chromium() {
         dom.contains("data-ready=\"1\""),
         "report.html: the viewer did not report ready"
     );
+    assert!(
+        dom.contains("class=\"av-cursor\""),
+        "report.html: no time cursor over the residual plot"
+    );
     // `anatomik view OUT_DIR` re-solves with the calibrated models compare wrote.
     let o = anatomik()
         .arg("view")

@@ -527,10 +527,11 @@ pub fn compare_trial(
         c.gait_heel = Some(label);
     }
 
+    let (residual_svg, residual_axis) = plots::residual_plot_with_frame(&runs)?;
     let mut figures: Vec<(String, String, String)> = vec![(
         "residuals.svg".into(),
         "Per-frame RMS marker error of each model over the trial.".into(),
-        plots::residual_plot(&runs)?,
+        residual_svg,
     )];
     if let Some(svg) = plots::cycle_residual_plot(&runs, &c.gait_cycles)? {
         figures.push((
@@ -578,7 +579,10 @@ pub fn compare_trial(
         .collect();
     // The 3D view; a trial it cannot show still gets its report.
     let view = match super::view::view_of(&plan.trial.display().to_string(), &solved, &read) {
-        Ok(v) => Some(anatomik::report::view::view_section(&v)),
+        Ok(mut v) => {
+            v.residual_plot = Some(residual_axis);
+            Some(anatomik::report::view::view_section(&v))
+        }
         Err(e) => {
             errln!(
                 "warning: {}: no 3D view in report.html: {e:#}",

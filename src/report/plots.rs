@@ -86,8 +86,32 @@ fn time_range(runs: &[ModelRun]) -> (Real, Real) {
 /// # Errors
 /// [`PlotError`] when the backend fails.
 pub fn residual_plot(runs: &[ModelRun]) -> Result<String, PlotError> {
+    residual_plot_with_frame(runs).map(|(svg, _)| svg)
+}
+
+/// Where a plot's time axis lies in its SVG: the 3D view draws its time cursor over it.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TimeAxisFrame {
+    /// The SVG's width (px).
+    pub width: u32,
+    /// The plotting area's left and right edges (px).
+    pub left: i32,
+    /// See `left`.
+    pub right: i32,
+    /// The times (s) at `left` and `right`.
+    pub t0: Real,
+    /// See `t0`.
+    pub t1: Real,
+}
+
+/// [`residual_plot`] and where its time axis lies.
+///
+/// # Errors
+/// [`PlotError`] when the backend fails.
+pub fn residual_plot_with_frame(runs: &[ModelRun]) -> Result<(String, TimeAxisFrame), PlotError> {
     let e = err("residual");
     let mut svg = String::new();
+    let frame;
     {
         let root = SVGBackend::with_string(&mut svg, (900, 380)).into_drawing_area();
         root.fill(&WHITE).map_err(&e)?;
@@ -106,6 +130,14 @@ pub fn residual_plot(runs: &[ModelRun]) -> Result<String, PlotError> {
             .y_label_area_size(55)
             .build_cartesian_2d(t0..t1, 0.0..ymax.max(1e-3))
             .map_err(&e)?;
+        let (xs, _) = chart.plotting_area().get_pixel_range();
+        frame = TimeAxisFrame {
+            width: 900,
+            left: xs.start,
+            right: xs.end,
+            t0,
+            t1,
+        };
         chart
             .configure_mesh()
             .x_desc("time (s)")
@@ -141,7 +173,7 @@ pub fn residual_plot(runs: &[ModelRun]) -> Result<String, PlotError> {
             .map_err(&e)?;
         root.present().map_err(&e)?;
     }
-    Ok(svg)
+    Ok((svg, frame))
 }
 
 /// Per-frame RMS (mm) of each model over the gait cycle (0–100 %, heel strike to heel strike),

@@ -212,6 +212,9 @@ pub struct View {
     pub floor_y: Real,
     /// The models.
     pub models: Vec<ViewModel>,
+    /// Where the time axis of `report.html`'s residual plot lies, when the view is embedded
+    /// beside it (set by the caller): the viewer draws its time cursor over that plot too.
+    pub residual_plot: Option<crate::report::plots::TimeAxisFrame>,
 }
 
 /// A marker RMS at least this many times the median marker RMS (and at least [`POOR_MIN_MM`])
@@ -530,6 +533,7 @@ pub fn build(title: &str, runs: &[ViewRun]) -> Result<View, ViewError> {
         quantisation,
         floor_y,
         models,
+        residual_plot: None,
     })
 }
 

@@ -298,6 +298,35 @@ function render() {
   renderer.render(scene, camera);
 }
 
+// In report.html: a cursor over the residual SVG plot (its time axis from view.residual_plot);
+// a click on that plot seeks.
+const residualCursor = (() => {
+  const p = view.residual_plot;
+  if (!p) return null;
+  const fig = [...document.querySelectorAll('figure')].find((f) =>
+    (f.querySelector('figcaption')?.textContent || '').startsWith('Per-frame RMS marker error'));
+  const svg = fig?.querySelector('svg');
+  if (!svg) return null;
+  fig.style.position = 'relative';
+  const line = el('div', 'av-cursor');
+  line.style.cssText = 'position:absolute;width:2px;background:#000;opacity:0.55;pointer-events:none';
+  fig.append(line);
+  const px = (t) => p.left + (p.right - p.left) * (t - p.t0) / (p.t1 - p.t0);
+  svg.style.cursor = 'crosshair';
+  svg.addEventListener('click', (ev) => {
+    const r = svg.getBoundingClientRect();
+    const x = (ev.clientX - r.left) * p.width / r.width;
+    setFrame(frameAt(p.t0 + (p.t1 - p.t0) * (x - p.left) / (p.right - p.left)));
+  });
+  return (t) => {
+    const fr = fig.getBoundingClientRect();
+    const sr = svg.getBoundingClientRect();
+    line.style.left = `${sr.left - fr.left + px(t) * sr.width / p.width - 1}px`;
+    line.style.top = `${sr.top - fr.top}px`;
+    line.style.height = `${sr.height}px`;
+  };
+})();
+
 function setFrame(f) {
   frame = Math.max(0, Math.min(N - 1, f | 0));
   slider.value = frame;
@@ -306,6 +335,7 @@ function setFrame(f) {
   followTarget(frame);
   describe(frame);
   drawPlots();
+  if (residualCursor) residualCursor(view.time[frame]);
   render();
 }
 
