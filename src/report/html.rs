@@ -91,7 +91,7 @@ pub fn compare_html(c: &Comparison, plots: &[(String, String)]) -> String {
 }
 
 /// [`compare_html`] with the 3D view ([`view_section`](super::view::view_section)) under its
-/// own heading, before the plots.
+/// own heading (`#view`), after the plots.
 pub fn compare_html_with(c: &Comparison, plots: &[(String, String)], view: Option<&str>) -> String {
     let mut s = page_start(&format!("Model comparison: {}", c.trial));
     s.push_str(&format!(
@@ -156,13 +156,13 @@ pub fn compare_html_with(c: &Comparison, plots: &[(String, String)], view: Optio
         }
         s.push_str("</table>\n");
     }
-    if let Some(v) = view {
-        s.push_str("<h2>3D view</h2>\n");
-        s.push_str(v);
-    }
     s.push_str("<h2>Plots</h2>\n");
     for (caption, svg) in plots {
         s.push_str(&figure(caption, svg));
+    }
+    if let Some(v) = view {
+        s.push_str("<h2 id=\"view\">3D view</h2>\n");
+        s.push_str(v);
     }
     s.push_str(page_end());
     s
