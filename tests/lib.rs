@@ -26,4 +26,5 @@ mod opensim_oracle;
 mod regression;
 mod report_browser;
 mod retarget;
+mod view;
 mod whole_body;

@@ -15,7 +15,7 @@ use anatomik::io::write_bytes_atomic;
 use anatomik::model::Figure;
 use anatomik::report::gait::{cycles, heel_strikes};
 use anatomik::report::{
-    Comparison, ModelRun, Region, TrialSummary, compare, compare_html, marker_regions, plots,
+    Comparison, ModelRun, Region, TrialSummary, compare, compare_html_with, marker_regions, plots,
     summarize, to_markdown, write_trial_outputs,
 };
 
@@ -193,6 +193,9 @@ pub struct Solved {
     pub solution: TrialSolution,
     /// Its summary.
     pub summary: TrialSummary,
+    /// For a BVH retarget: the landmark targets `map` points into (else the trial's
+    /// trajectories).
+    pub targets: Option<MarkerTrajectories>,
 }
 
 /// The short name of a `--model` argument.
@@ -263,6 +266,7 @@ fn retarget_with(
         map,
         solution,
         summary,
+        targets: Some(targets),
     })
 }
 
@@ -362,6 +366,7 @@ pub fn solve_with(
         map,
         solution,
         summary,
+        targets: None,
     })
 }
 
@@ -529,10 +534,11 @@ pub fn compare_trial(
         c.gait_heel = Some(label);
     }
 
+    let (residual_svg, residual_axis) = plots::residual_plot_with_frame(&runs)?;
     let mut figures: Vec<(String, String, String)> = vec![(
         "residuals.svg".into(),
         "Per-frame RMS marker error of each model over the trial.".into(),
-        plots::residual_plot(&runs)?,
+        residual_svg,
     )];
     if let Some(svg) = plots::cycle_residual_plot(&runs, &c.gait_cycles)? {
         figures.push((
@@ -578,9 +584,26 @@ pub fn compare_trial(
         .into_iter()
         .map(|(_, caption, svg)| (caption, svg))
         .collect();
+    // The 3D view; a trial it cannot show still gets its report.
+    let view = match super::view::view_of(&plan.trial.display().to_string(), &solved, &read) {
+        Ok(mut v) => {
+            v.residual_plot = Some(residual_axis);
+            Some(anatomik::report::view::view_section(&v))
+        }
+        Err(e) => {
+            errln!(
+                "warning: {}: no 3D view in report.html: {e:#}",
+                plan.trial.display()
+            );
+            None
+        }
+    };
     let html = out.join("report.html");
-    write_bytes_atomic(&html, compare_html(&c, &captions).as_bytes())
-        .with_context(|| format!("writing {}", html.display()))?;
+    write_bytes_atomic(
+        &html,
+        compare_html_with(&c, &captions, view.as_deref()).as_bytes(),
+    )
+    .with_context(|| format!("writing {}", html.display()))?;
     let json = out.join("compare.json");
     write_bytes_atomic(&json, serde_json::to_string_pretty(&c)?.as_bytes())
         .with_context(|| format!("writing {}", json.display()))?;

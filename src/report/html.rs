@@ -1,6 +1,6 @@
 //! Self-contained HTML reports: inline SVG plots, tables and the summary paragraph, with no
-//! external resource (no script, no stylesheet link, no font), so that a report opens offline
-//! and can be mailed as one file.
+//! external resource (no stylesheet link, no font; the 3D view's scripts are inline, see
+//! [`view`](super::view)), so that a report opens offline and can be mailed as one file.
 
 use super::compare::{Comparison, PairedStat};
 use crate::math::Real;
@@ -87,6 +87,12 @@ pub fn figure(caption: &str, svg: &str) -> String {
 /// `report.html` of one comparison: the summary, the models table, per-region and per-marker
 /// differences, then the plots (`(caption, svg)` pairs), all inline.
 pub fn compare_html(c: &Comparison, plots: &[(String, String)]) -> String {
+    compare_html_with(c, plots, None)
+}
+
+/// [`compare_html`] with the 3D view ([`view_section`](super::view::view_section)) under its
+/// own heading (`#view`), after the plots.
+pub fn compare_html_with(c: &Comparison, plots: &[(String, String)], view: Option<&str>) -> String {
     let mut s = page_start(&format!("Model comparison: {}", c.trial));
     s.push_str(&format!(
         "<p class=\"summary\">{}</p>\n",
@@ -153,6 +159,10 @@ pub fn compare_html(c: &Comparison, plots: &[(String, String)]) -> String {
     s.push_str("<h2>Plots</h2>\n");
     for (caption, svg) in plots {
         s.push_str(&figure(caption, svg));
+    }
+    if let Some(v) = view {
+        s.push_str("<h2 id=\"view\">3D view</h2>\n");
+        s.push_str(v);
     }
     s.push_str(page_end());
     s
