@@ -561,16 +561,14 @@ fn issue_18_a_3000_frame_two_model_page_stays_under_10_mb() {
     assert!((view.quantisation.step_m - 1e-3).abs() < 1e-15);
     // The quantised markers round-trip within the stated bound (half a step).
     let m = &view.models[1];
-    let codes = anatomik::report::view::unpack(&m.measured).unwrap();
     let nl = m.labels.len();
+    let codes = anatomik::report::view::unpack_frames(&m.measured, nl * 3).unwrap();
     let traj = &owned[1].1;
     let mut worst: Real = 0.0;
     for f in [0, n / 2, n - 1] {
         for j in 0..nl {
-            let i = (f * nl + j) * 6;
-            let c: Vec<i16> = (0..3)
-                .map(|k| i16::from_le_bytes([codes[i + 2 * k], codes[i + 2 * k + 1]]))
-                .collect();
+            let i = (f * nl + j) * 3;
+            let c = &codes[i..i + 3];
             let back = view.quantisation.decode_point([c[0], c[1], c[2]]).unwrap();
             worst = worst.max((back - traj.get(f, j).unwrap()).amax());
         }

@@ -333,6 +333,44 @@ fn pack(bytes: &[u8]) -> String {
     b64(&z.finish().expect("writing to memory"))
 }
 
+/// `int16` codes (little-endian, `stride` codes a frame) as frame-to-frame differences,
+/// wrapping: smooth motion gives small differences, which gzip packs far tighter than the
+/// codes (a 3 000-frame two-model whole-body page: 13.9 MB as codes). Exact and invertible
+/// ([`unpack_frames`]); missing codes survive the round trip like any other.
+fn delta_frames(mut bytes: Vec<u8>, stride: usize) -> Vec<u8> {
+    let n = bytes.len() / 2;
+    if stride == 0 {
+        return bytes;
+    }
+    for i in (stride..n).rev() {
+        let a = i16::from_le_bytes([bytes[2 * i], bytes[2 * i + 1]]);
+        let b = i16::from_le_bytes([bytes[2 * (i - stride)], bytes[2 * (i - stride) + 1]]);
+        let d = a.wrapping_sub(b).to_le_bytes();
+        bytes[2 * i] = d[0];
+        bytes[2 * i + 1] = d[1];
+    }
+    bytes
+}
+
+/// The `int16` codes of a frame-differenced field of a [`View`] (`poses`: `stride` = links ×
+/// 7; `measured`, `markers`: labels × 3), summed back frame by frame as the page does.
+///
+/// # Errors
+/// As [`unpack`].
+pub fn unpack_frames(s: &str, stride: usize) -> Result<Vec<i16>, String> {
+    let bytes = unpack(s)?;
+    let mut v: Vec<i16> = bytes
+        .chunks_exact(2)
+        .map(|c| i16::from_le_bytes([c[0], c[1]]))
+        .collect();
+    if stride > 0 {
+        for i in stride..v.len() {
+            v[i] = v[i].wrapping_add(v[i - stride]);
+        }
+    }
+    Ok(v)
+}
+
 /// The bytes of a binary field of a [`View`] (base64 of gzip; tests, tools).
 ///
 /// # Errors
@@ -508,14 +546,15 @@ pub fn build(title: &str, runs: &[ViewRun]) -> Result<View, ViewError> {
             })
             .collect();
         let curves = curves(s, &axes);
+        let nm3 = labels.len() * 3;
         models.push(ViewModel {
             name: r.name.into(),
             colour: hex(super::plots::model_colour(i)),
             links: links(r.figure),
             labels,
-            poses: pack(&poses),
-            measured: pack(&measured),
-            markers: pack(&markers),
+            poses: pack(&delta_frames(poses, r.figure.links().len() * 7)),
+            measured: pack(&delta_frames(measured, nm3)),
+            markers: pack(&delta_frames(markers, nm3)),
             errors: pack(&errors),
             rms_mm,
             marker_rms_mm: marker_rms.iter().map(|v| v.map(|v| v as f32)).collect(),

@@ -20,6 +20,9 @@ async function bytes(s) {
 }
 const i16 = async (s) => new Int16Array(await bytes(s));
 const u16 = async (s) => new Uint16Array(await bytes(s));
+// Poses and markers are stored as frame-to-frame differences (`stride` codes a frame): sum them
+// back; an Int16Array wraps as the Rust side did.
+const undelta = (a, stride) => { for (let i = stride; i < a.length; i++) a[i] = a[i] + a[i - stride]; return a; };
 const f64 = async (s) => new Float64Array(await bytes(s));
 const f32 = async (s) => new Float32Array(await bytes(s));
 function el(tag, cls, text) {
@@ -159,7 +162,8 @@ const models = await Promise.all(view.models.map(async (m, k) => {
   const poor = new Set(m.poor);
   return {
     m, k, g, bones, joints, measured, modelMarkers, halo, swapHalo, lines, markerGroup, axes, poor,
-    poses: await i16(m.poses), meas: await i16(m.measured), mark: await i16(m.markers), err: await u16(m.errors),
+    poses: undelta(await i16(m.poses), NL * 7), meas: undelta(await i16(m.measured), NM * 3),
+    mark: undelta(await i16(m.markers), NM * 3), err: await u16(m.errors),
     axisData: await f64(m.axis_data), curves: await Promise.all(m.curves.map(async (c) => ({ ...c, v: await f32(c.values) }))),
   };
 }));
