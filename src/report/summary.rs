@@ -126,7 +126,7 @@ pub struct CameraErrors {
 /// # let sol = anatomik::ik::TrialSolution { coordinates: vec![], quantities: vec![], q: vec![], observed: vec![],
 /// #   secondary_names: vec![], secondary_quantities: vec![], secondary: vec![], coupled: vec![], labels: vec!["c/a".into(), "c/b".into()],
 /// #   camera_of: vec![Some(0), Some(0)], cameras: vec!["c".into()], errors: vec![vec![1.0, 3.0], vec![2.0, f64::NAN]],
-/// #   frames: vec![], never_observed: vec![], bounds: vec![], seconds: 0.0, warnings: vec![], coupled: vec![] };
+/// #   frames: vec![], never_observed: vec![], bounds: vec![], seconds: 0.0, warnings: vec![] };
 /// let c = anatomik::report::camera_errors(&sol);
 /// assert_eq!((c[0].median_px, c[0].points), (Some(2.0), 3));
 /// ```
