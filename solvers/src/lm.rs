@@ -906,34 +906,15 @@ impl<P: Problem + ?Sized> Run<'_, P> {
             let ratio = if prered > 0.0 { actred / prered } else { 0.0 };
             // A bound limits this step: it was clipped, or some component is held.
             let bound_limited = clipped || st.active > 0;
-            // Trust-region update (MINPACK lmder).
-            if ratio <= 0.25 {
-                let mut temp = if actred >= 0.0 {
-                    0.5
-                } else {
-                    0.5 * dirder / (dirder + 0.5 * actred)
-                };
-                if cost_new >= 100.0 * cost || temp < 0.1 || !temp.is_finite() {
-                    temp = 0.1;
-                }
-                // MINPACK's factor lies in [0.1, 0.5] because its `dirder` is negative. A
-                // clipped step can point uphill (`dirder > 0`), and the factor then exceeds 1:
-                // Δ would not shrink and the same rejected step would repeat for ever. Capped,
-                // every rejection at least halves Δ.
-                temp = temp.min(0.5);
-                st.delta = temp * st.delta.min(pnorm / 0.1);
-                st.par /= temp;
-            } else if st.par == 0.0 || ratio >= 0.75 {
-                // MINPACK sets Δ = 2‖Dp‖, which also shrinks Δ after a short step. A step that a
-                // bound limits is short because of the bound, not because the model is poor, so
-                // then Δ only grows on success (docs/solver.md).
-                st.delta = if bound_limited {
-                    (pnorm / 0.5).max(st.delta)
-                } else {
-                    pnorm / 0.5
-                };
-                st.par *= 0.5;
-            }
+            update_trust_region(
+                st,
+                ratio,
+                actred,
+                dirder,
+                cost_new >= 100.0 * cost,
+                pnorm,
+                bound_limited,
+            );
             let accepted = ratio >= 1e-4;
             if accepted {
                 std::mem::swap(&mut ws.x, &mut ws.x_trial);
@@ -951,33 +932,7 @@ impl<P: Problem + ?Sized> Run<'_, P> {
                 st.first_iteration = false;
                 st.prepared = false;
             }
-            // Convergence tests.
-            let small_f =
-                actred.abs() <= config.ftol && prered <= config.ftol && 0.5 * ratio <= 1.0;
-            let small_x = st.delta <= config.xtol * st.xnorm;
-            let mut term = if small_f {
-                Some(Termination::Ftol)
-            } else if small_x {
-                Some(if failed {
-                    Termination::NoProgress
-                } else {
-                    Termination::Xtol
-                })
-            } else {
-                None
-            };
-            if term.is_none() {
-                let tiny_f = actred.abs() <= EPSMCH && prered <= EPSMCH && 0.5 * ratio <= 1.0;
-                let tiny_x = st.delta <= EPSMCH * st.xnorm;
-                let stuck = st.delta.is_nan() || st.delta <= DWARF || !st.par.is_finite();
-                if tiny_f || tiny_x || stuck || st.gcos <= EPSMCH {
-                    term = Some(if failed && !tiny_f {
-                        Termination::NoProgress
-                    } else {
-                        Termination::MachinePrecision
-                    });
-                }
-            }
+            let term = convergence(st, config, actred, prered, ratio, failed);
             if let Some(t) = term {
                 if accepted && speculative {
                     st.pending = Some(t);
@@ -1179,4 +1134,85 @@ fn lmpar_qr(
         }
         *par = parl.max(*par + parc);
     }
+}
+
+/// The trust-region update after a trial step (MINPACK lmder, with the changes of
+/// docs/solver.md: the shrink factor capped at ½, and Δ only growing after a bound-limited
+/// step). `cost_blowup`: the trial cost is at least 100 times the current one. Shared by the
+/// dense and the block-arrow solver.
+pub(crate) fn update_trust_region(
+    st: &mut RunState,
+    ratio: f64,
+    actred: f64,
+    dirder: f64,
+    cost_blowup: bool,
+    pnorm: f64,
+    bound_limited: bool,
+) {
+    if ratio <= 0.25 {
+        let mut temp = if actred >= 0.0 {
+            0.5
+        } else {
+            0.5 * dirder / (dirder + 0.5 * actred)
+        };
+        if cost_blowup || temp < 0.1 || !temp.is_finite() {
+            temp = 0.1;
+        }
+        // MINPACK's factor lies in [0.1, 0.5] because its `dirder` is negative. A
+        // clipped step can point uphill (`dirder > 0`), and the factor then exceeds 1:
+        // Δ would not shrink and the same rejected step would repeat for ever. Capped,
+        // every rejection at least halves Δ.
+        temp = temp.min(0.5);
+        st.delta = temp * st.delta.min(pnorm / 0.1);
+        st.par /= temp;
+    } else if st.par == 0.0 || ratio >= 0.75 {
+        // MINPACK sets Δ = 2‖Dp‖, which also shrinks Δ after a short step. A step that a
+        // bound limits is short because of the bound, not because the model is poor, so
+        // then Δ only grows on success (docs/solver.md).
+        st.delta = if bound_limited {
+            (pnorm / 0.5).max(st.delta)
+        } else {
+            pnorm / 0.5
+        };
+        st.par *= 0.5;
+    }
+}
+
+/// MINPACK's convergence tests after a trial step (`failed`: the step was not accepted),
+/// including the machine-precision and stuck-trust-region stops. Shared by the dense and the
+/// block-arrow solver.
+pub(crate) fn convergence(
+    st: &RunState,
+    config: &LmConfig,
+    actred: f64,
+    prered: f64,
+    ratio: f64,
+    failed: bool,
+) -> Option<Termination> {
+    let small_f = actred.abs() <= config.ftol && prered <= config.ftol && 0.5 * ratio <= 1.0;
+    let small_x = st.delta <= config.xtol * st.xnorm;
+    let mut term = if small_f {
+        Some(Termination::Ftol)
+    } else if small_x {
+        Some(if failed {
+            Termination::NoProgress
+        } else {
+            Termination::Xtol
+        })
+    } else {
+        None
+    };
+    if term.is_none() {
+        let tiny_f = actred.abs() <= EPSMCH && prered <= EPSMCH && 0.5 * ratio <= 1.0;
+        let tiny_x = st.delta <= EPSMCH * st.xnorm;
+        let stuck = st.delta.is_nan() || st.delta <= DWARF || !st.par.is_finite();
+        if tiny_f || tiny_x || stuck || st.gcos <= EPSMCH {
+            term = Some(if failed && !tiny_f {
+                Termination::NoProgress
+            } else {
+                Termination::MachinePrecision
+            });
+        }
+    }
+    term
 }

@@ -7,7 +7,7 @@ use nalgebra::DVector;
 use super::normal::{BlockRanges, Normal, Rows};
 use super::{ArrowJacobian, ArrowLayout, ArrowProblem};
 use crate::linalg::{dot, norm};
-use crate::lm::report_of;
+use crate::lm::{convergence, report_of, update_trust_region};
 use crate::workspace::RunState;
 use crate::{
     Bounds, ConfigError, IterationState, LmConfig, NoObserver, Observer, ObserverAction, Report,
@@ -735,26 +735,15 @@ impl<P: ArrowProblem + ?Sized> Run<'_, P> {
             };
             let ratio = if prered > 0.0 { actred / prered } else { 0.0 };
             let bound_limited = clipped || st.active > 0;
-            if ratio <= 0.25 {
-                let mut temp = if actred >= 0.0 {
-                    0.5
-                } else {
-                    0.5 * dirder / (dirder + 0.5 * actred)
-                };
-                if cost_new >= 100.0 * cost || temp < 0.1 || !temp.is_finite() {
-                    temp = 0.1;
-                }
-                temp = temp.min(0.5);
-                st.delta = temp * st.delta.min(pnorm / 0.1);
-                st.par /= temp;
-            } else if st.par == 0.0 || ratio >= 0.75 {
-                st.delta = if bound_limited {
-                    (pnorm / 0.5).max(st.delta)
-                } else {
-                    pnorm / 0.5
-                };
-                st.par *= 0.5;
-            }
+            update_trust_region(
+                st,
+                ratio,
+                actred,
+                dirder,
+                cost_new >= 100.0 * cost,
+                pnorm,
+                bound_limited,
+            );
             let accepted = ratio >= 1e-4;
             if accepted {
                 std::mem::swap(&mut ws.x, &mut ws.x_trial);
@@ -772,32 +761,7 @@ impl<P: ArrowProblem + ?Sized> Run<'_, P> {
                 st.first_iteration = false;
                 st.prepared = false;
             }
-            let small_f =
-                actred.abs() <= config.ftol && prered <= config.ftol && 0.5 * ratio <= 1.0;
-            let small_x = st.delta <= config.xtol * st.xnorm;
-            let mut term = if small_f {
-                Some(Termination::Ftol)
-            } else if small_x {
-                Some(if failed {
-                    Termination::NoProgress
-                } else {
-                    Termination::Xtol
-                })
-            } else {
-                None
-            };
-            if term.is_none() {
-                let tiny_f = actred.abs() <= EPSMCH && prered <= EPSMCH && 0.5 * ratio <= 1.0;
-                let tiny_x = st.delta <= EPSMCH * st.xnorm;
-                let stuck = st.delta.is_nan() || st.delta <= DWARF || !st.par.is_finite();
-                if tiny_f || tiny_x || stuck || st.gcos <= EPSMCH {
-                    term = Some(if failed && !tiny_f {
-                        Termination::NoProgress
-                    } else {
-                        Termination::MachinePrecision
-                    });
-                }
-            }
+            let term = convergence(st, config, actred, prered, ratio, failed);
             if let Some(t) = term {
                 if accepted && speculative {
                     st.pending = Some(t);
